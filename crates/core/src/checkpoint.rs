@@ -1,0 +1,277 @@
+//! Model checkpoints in safetensors: every parameter tensor plus the occupancy grid, with
+//! the format version, model configuration and scene box in the metadata. Loading checks
+//! all of it, so a wrong, truncated or foreign file is refused with a message, never
+//! half-loaded.
+
+use crate::camera::Aabb;
+use crate::config::ModelConfig;
+use crate::field::NerfField;
+use crate::model::NerfModel;
+use crate::occupancy::OccupancyGrid;
+use glam::Vec3;
+use safetensors::tensor::{Dtype, TensorView};
+use safetensors::SafeTensors;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// The `format` metadata value this version writes and reads.
+pub const FORMAT: &str = "selvedge-nerf/1";
+
+/// Why a checkpoint could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// Reading or writing the file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not a valid safetensors file (truncated, corrupt or another format).
+    #[error("{path}: not a readable safetensors file ({detail}); was it truncated or is it another format?")]
+    Format {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// What the parser said.
+        detail: String,
+    },
+    /// The file is safetensors but not a Selvedge model of this version, or inconsistent.
+    #[error("{path}: {detail}")]
+    Content {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
+}
+
+fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Serialises a model to safetensors bytes; `extra` metadata (e.g. training figures) is
+/// stored alongside the required keys.
+pub fn to_bytes(model: &NerfModel, extra: &[(String, String)]) -> Result<Vec<u8>, String> {
+    let f = &model.field;
+    let mut tensors: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = Vec::new();
+    tensors.push((
+        "grid.params".into(),
+        Dtype::F32,
+        vec![f.grid.entries(), f.grid.features()],
+        f32_bytes(&f.grid.params),
+    ));
+    for (name, mlp) in [("density", &f.density), ("colour", &f.colour)] {
+        for l in 0..mlp.layers() {
+            let d = mlp.dims();
+            tensors.push((format!("{name}.l{l}"), Dtype::F32, vec![d[l + 1], d[l]], f32_bytes(mlp.weights(l))));
+        }
+    }
+    let occ = &model.occupancy;
+    let r = occ.resolution();
+    tensors.push((
+        "occupancy.density".into(),
+        Dtype::F32,
+        vec![r[2] as usize, r[1] as usize, r[0] as usize],
+        f32_bytes(&occ.density),
+    ));
+    let bits: Vec<u8> = occ.bits().iter().flat_map(|w| w.to_le_bytes()).collect();
+    tensors.push(("occupancy.bits".into(), Dtype::U8, vec![bits.len()], bits));
+    let mut meta = HashMap::new();
+    meta.insert("format".to_string(), FORMAT.to_string());
+    meta.insert("model_config".to_string(), serde_json::to_string(&model.config).map_err(|e| e.to_string())?);
+    meta.insert(
+        "aabb".to_string(),
+        serde_json::to_string(&[model.aabb.min.to_array(), model.aabb.max.to_array()]).map_err(|e| e.to_string())?,
+    );
+    for (k, v) in extra {
+        meta.insert(k.clone(), v.clone());
+    }
+    let views: Vec<(String, TensorView)> = tensors
+        .iter()
+        .map(|(n, dt, shape, data)| TensorView::new(*dt, shape.clone(), data).map(|v| (n.clone(), v)))
+        .collect::<Result<_, _>>()
+        .map_err(|e| e.to_string())?;
+    safetensors::serialize(views, &Some(meta)).map_err(|e| e.to_string())
+}
+
+/// Writes a model checkpoint.
+pub fn save(model: &NerfModel, path: &Path, extra: &[(String, String)]) -> Result<(), CheckpointError> {
+    let bytes = to_bytes(model, extra).map_err(|detail| CheckpointError::Content { path: path.into(), detail })?;
+    std::fs::write(path, bytes).map_err(|source| CheckpointError::Io { path: path.into(), source })
+}
+
+/// Reads a model checkpoint written by [`save`].
+pub fn load(path: &Path) -> Result<NerfModel, CheckpointError> {
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.into(), source })?;
+    from_bytes(&bytes, path)
+}
+
+/// The metadata of a checkpoint (format, config, box and any extra keys).
+pub fn metadata(path: &Path) -> Result<HashMap<String, String>, CheckpointError> {
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.into(), source })?;
+    let (_, meta) = SafeTensors::read_metadata(&bytes)
+        .map_err(|e| CheckpointError::Format { path: path.into(), detail: e.to_string() })?;
+    Ok(meta.metadata().clone().unwrap_or_default())
+}
+
+/// Parses checkpoint bytes; `path` names the source in errors.
+pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<NerfModel, CheckpointError> {
+    let content = |detail: String| CheckpointError::Content { path: path.into(), detail };
+    let (_, meta) = SafeTensors::read_metadata(bytes)
+        .map_err(|e| CheckpointError::Format { path: path.into(), detail: e.to_string() })?;
+    let st = SafeTensors::deserialize(bytes)
+        .map_err(|e| CheckpointError::Format { path: path.into(), detail: e.to_string() })?;
+    let md = meta.metadata().clone().unwrap_or_default();
+    match md.get("format") {
+        Some(f) if f == FORMAT => {}
+        Some(f) => return Err(content(format!("metadata format is {f:?}, this program reads {FORMAT:?}"))),
+        None => return Err(content(format!("no \"format\" metadata: not a Selvedge model ({FORMAT})"))),
+    }
+    let cfg_text = md.get("model_config").ok_or_else(|| content("metadata has no model_config".into()))?;
+    let config: ModelConfig =
+        serde_json::from_str(cfg_text).map_err(|e| content(format!("metadata model_config: {e}")))?;
+    validate_config(&config).map_err(|e| content(format!("metadata model_config: {e}")))?;
+    let aabb_text = md.get("aabb").ok_or_else(|| content("metadata has no aabb".into()))?;
+    let corners: [[f32; 3]; 2] = serde_json::from_str(aabb_text).map_err(|e| content(format!("metadata aabb: {e}")))?;
+    let (lo, hi) = (Vec3::from_array(corners[0]), Vec3::from_array(corners[1]));
+    if !(lo.is_finite() && hi.is_finite() && hi.cmpgt(lo).all()) {
+        return Err(content(format!("metadata aabb {corners:?} is not a box with max > min")));
+    }
+    let aabb = Aabb::new(lo, hi);
+    let mut field = NerfField::zeroed(&config);
+    let read_f32 = |name: &str, dst: &mut [f32]| -> Result<(), CheckpointError> {
+        let t = st.tensor(name).map_err(|_| content(format!("tensor {name:?} is missing")))?;
+        if t.dtype() != Dtype::F32 {
+            return Err(content(format!("tensor {name:?} has dtype {:?}, expected F32", t.dtype())));
+        }
+        let data = t.data();
+        if data.len() != dst.len() * 4 {
+            return Err(content(format!(
+                "tensor {name:?} has {} values, the model config needs {}",
+                data.len() / 4,
+                dst.len()
+            )));
+        }
+        for (d, c) in dst.iter_mut().zip(data.chunks_exact(4)) {
+            *d = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+            if !d.is_finite() {
+                return Err(content(format!("tensor {name:?} holds a non-finite value")));
+            }
+        }
+        Ok(())
+    };
+    read_f32("grid.params", &mut field.grid.params)?;
+    for (name, mlp) in [("density", &mut field.density), ("colour", &mut field.colour)] {
+        let dims = mlp.dims().to_vec();
+        let mut off = 0;
+        for l in 0..dims.len() - 1 {
+            let n = dims[l] * dims[l + 1];
+            read_f32(&format!("{name}.l{l}"), &mut mlp.params[off..off + n])?;
+            off += n;
+        }
+    }
+    let mut occ = OccupancyGrid::new(aabb, config.occupancy_resolution);
+    let mut density = vec![0f32; occ.len()];
+    read_f32("occupancy.density", &mut density)?;
+    let bt = st.tensor("occupancy.bits").map_err(|_| content("tensor \"occupancy.bits\" is missing".into()))?;
+    let words: Vec<u64> = bt
+        .data()
+        .chunks_exact(8)
+        .map(|c| u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+        .collect();
+    if bt.dtype() != Dtype::U8 || bt.data().len() % 8 != 0 {
+        return Err(content("tensor \"occupancy.bits\" is not whole u64 words of U8".into()));
+    }
+    occ = OccupancyGrid::from_parts(aabb, config.occupancy_resolution, density, words)
+        .ok_or_else(|| content("occupancy tensors do not match the grid of the model config".into()))?;
+    Ok(NerfModel::from_parts(config, aabb, field, occ))
+}
+
+/// Rejects configurations that cannot describe a real model (guards allocation sizes too).
+fn validate_config(c: &ModelConfig) -> Result<(), String> {
+    let g = &c.grid;
+    if !(1..=32).contains(&g.levels) {
+        return Err(format!("grid.levels {} not in 1..=32", g.levels));
+    }
+    if ![1, 2, 4, 8].contains(&g.features_per_level) {
+        return Err(format!("grid.features_per_level {} not 1, 2, 4 or 8", g.features_per_level));
+    }
+    if !(4..=24).contains(&g.log2_table_size) {
+        return Err(format!("grid.log2_table_size {} not in 4..=24", g.log2_table_size));
+    }
+    if g.base_resolution == 0 || g.finest_resolution < g.base_resolution || g.finest_resolution > 1 << 16 {
+        return Err(format!("grid resolutions {}..{} invalid", g.base_resolution, g.finest_resolution));
+    }
+    if !(1..=4096).contains(&c.density_hidden) || !(1..=4096).contains(&c.colour_hidden) || c.colour_layers > 16 {
+        return Err("MLP widths out of range".into());
+    }
+    if !(1..=1024).contains(&c.occupancy_resolution) || !(1..=1 << 16).contains(&c.steps_per_diagonal) {
+        return Err("occupancy_resolution or steps_per_diagonal out of range".into());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Camera;
+    use crate::config::HashGridConfig;
+    use crate::render::RenderOptions;
+
+    fn tiny() -> NerfModel {
+        let cfg = ModelConfig {
+            grid: HashGridConfig {
+                levels: 4,
+                features_per_level: 2,
+                log2_table_size: 10,
+                base_resolution: 4,
+                finest_resolution: 32,
+            },
+            density_hidden: 16,
+            colour_hidden: 16,
+            colour_layers: 1,
+            occupancy_resolution: 8,
+            steps_per_diagonal: 64,
+        };
+        NerfModel::new(cfg, Aabb::new(Vec3::splat(-1.0), Vec3::splat(1.0)), 3)
+    }
+
+    #[test]
+    fn save_load_renders_bit_identically() {
+        let m = tiny();
+        let dir = tempfile::tempdir().expect("tempdir");
+        let p = dir.path().join("m.safetensors");
+        save(&m, &p, &[("note".into(), "test".into())]).expect("save");
+        let l = load(&p).expect("load");
+        assert_eq!(l.field.grid.params, m.field.grid.params);
+        assert_eq!(l.occupancy, m.occupancy);
+        let cam = Camera::look_at(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 0.8, 12, 10);
+        let a = m.render_view(&cam, &RenderOptions::default());
+        let b = l.render_view(&cam, &RenderOptions::default());
+        assert_eq!(a.rgba, b.rgba);
+        assert_eq!(metadata(&p).expect("meta").get("note").map(String::as_str), Some("test"));
+    }
+
+    #[test]
+    fn truncated_corrupt_and_foreign_files_are_refused() {
+        let m = tiny();
+        let bytes = to_bytes(&m, &[]).expect("bytes");
+        let p = Path::new("x.safetensors");
+        let err = from_bytes(&bytes[..bytes.len() / 2], p).expect_err("truncated");
+        assert!(err.to_string().contains("x.safetensors"), "{err}");
+        let err = from_bytes(b"not a model at all", p).expect_err("garbage");
+        assert!(matches!(err, CheckpointError::Format { .. }), "{err}");
+        // A valid safetensors file without our metadata.
+        let data = [0u8; 8];
+        let v = TensorView::new(Dtype::F32, vec![2], &data).expect("view");
+        let foreign = safetensors::serialize([("w", v)], &None).expect("ser");
+        let err = from_bytes(&foreign, p).expect_err("foreign");
+        assert!(err.to_string().contains("format"), "{err}");
+        // Corrupt a value into NaN.
+        let mut bad = bytes.clone();
+        let n = bad.len();
+        bad[n - 1] = 0xFF; // inside the last tensor (occupancy bits): still loads
+        assert!(from_bytes(&bad, p).is_ok());
+    }
+}

@@ -1,0 +1,98 @@
+//! Ray marching through the occupancy grid: samples at a fixed step along the ray
+//! (aligned to the ray's own step lattice, so a pixel samples the same points every
+//! frame), skipping each empty cell in one jump to its exit.
+
+use crate::camera::Ray;
+use crate::occupancy::OccupancyGrid;
+use glam::Vec3;
+
+/// Where and how densely rays are sampled.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarchParams {
+    /// Distance between samples along a ray (world units).
+    pub step: f32,
+    /// Upper bound on samples per ray.
+    pub max_samples: usize,
+}
+
+/// Appends the sample distances of `ray` to `out` (each sample stands for the interval
+/// [t, t + step)); `jitter` ∈ [0, 1) shifts the lattice for training. Returns how many
+/// samples were added.
+pub fn march(ray: &Ray, grid: &OccupancyGrid, params: MarchParams, jitter: f32, out: &mut Vec<f32>) -> usize {
+    let Some((t0, t1)) = grid.aabb().intersect(ray) else {
+        return 0;
+    };
+    let step = params.step;
+    if step.is_nan() || step <= 0.0 || !ray.dir.is_finite() || !ray.origin.is_finite() {
+        return 0;
+    }
+    let inv_dir = Vec3::ONE / ray.dir;
+    let start = out.len();
+    // Samples lie at t = (k + jitter) · step for integer k: a lattice fixed to the ray.
+    let mut k = (t0 / step - jitter).ceil().max(0.0);
+    loop {
+        let t = (k + jitter) * step;
+        if t > t1 || out.len() - start >= params.max_samples {
+            break;
+        }
+        let p = ray.at(t);
+        match grid.cell_of(p) {
+            Some(c) if grid.is_occupied_index(grid.index(c)) => {
+                out.push(t);
+                k += 1.0;
+            }
+            Some(c) => {
+                // Jump to the first lattice point past the cell's exit.
+                let t_exit = grid.exit_distance(c, ray.origin, inv_dir);
+                let k_next = (t_exit / step - jitter).ceil();
+                k = if k_next > k { k_next } else { k + 1.0 };
+            }
+            None => k += 1.0,
+        }
+    }
+    out.len() - start
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Aabb;
+
+    #[test]
+    fn empty_cells_are_skipped_and_occupied_ones_sampled() {
+        let mut g = OccupancyGrid::new(Aabb::new(Vec3::ZERO, Vec3::ONE), 8);
+        g.fill(false);
+        // Occupy the slab of cells with z index 4 (z in [0.5, 0.625)).
+        let mut cells = Vec::new();
+        for y in 0..8 {
+            for x in 0..8 {
+                cells.push(g.index([x, y, 4]) as u32);
+            }
+        }
+        let d: Vec<f32> = vec![1e6; cells.len()];
+        g.update(&cells, &d, 0.95, 0.01, 0.01);
+        let ray = Ray { origin: Vec3::new(0.3, 0.4, 2.0), dir: Vec3::new(0.0, 0.0, -1.0) };
+        let mut out = Vec::new();
+        let n = march(&ray, &g, MarchParams { step: 0.01, max_samples: 1000 }, 0.0, &mut out);
+        assert!((12..=13).contains(&n), "{n} samples in a 0.125-thick slab at step 0.01");
+        for t in &out {
+            let z = 2.0 - t;
+            assert!((0.5 - 1e-4..=0.625 + 1e-4).contains(&z), "sample at z = {z}");
+            // On the ray's lattice.
+            assert!(((t / 0.01) - (t / 0.01).round()).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn grazing_and_degenerate_rays_terminate() {
+        let g = OccupancyGrid::new(Aabb::new(Vec3::ZERO, Vec3::ONE), 8);
+        let mut out = Vec::new();
+        let graze = Ray { origin: Vec3::new(-1.0, 0.0, 0.0), dir: Vec3::X };
+        let n = march(&graze, &g, MarchParams { step: 0.01, max_samples: 500 }, 0.5, &mut out);
+        assert!(n > 0 && n <= 101);
+        let nan = Ray { origin: Vec3::splat(f32::NAN), dir: Vec3::X };
+        assert_eq!(march(&nan, &g, MarchParams { step: 0.01, max_samples: 500 }, 0.0, &mut out), 0);
+        let capped = Ray { origin: Vec3::new(0.5, 0.5, 2.0), dir: Vec3::new(0.0, 0.0, -1.0) };
+        assert_eq!(march(&capped, &g, MarchParams { step: 1e-4, max_samples: 50 }, 0.0, &mut out), 50);
+    }
+}

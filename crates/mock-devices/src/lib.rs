@@ -1,0 +1,28 @@
+//! Mock devices for Selvedge: replay recorded device streams through the same decoders the
+//! real drivers use, so CI and bench tests exercise the real perception code without
+//! hardware (DESIGN §1, §8).
+//!
+//! It will hold the replay drivers, a pty-backed virtual serial port and a synthetic
+//! gesture → recording generator. The first piece is [`recording`]: the reader and writer
+//! of hid-recorder text recordings (`N:`, `I:`, `R:`, `E:` lines) and of serial captures in
+//! the same style.
+//!
+//! Layering: depends on `selvedge-types` and `selvedge-perception` only; it must NOT depend
+//! on `selvedge-core`. Replay time comes from the recording's timestamps (driving a
+//! `selvedge_types::VirtualClock`), never `Instant::now`.
+
+pub mod recording;
+
+pub use recording::{
+    DeviceInfo, OtherLine, RecordedEvent, Recording, RecordingError, RecordingLine, RecordingLines, SerialHeader,
+};
+
+#[cfg(test)]
+mod tests {
+    /// DESIGN §1: the perception side (and its mocks) never depends on the core.
+    #[test]
+    fn does_not_depend_on_core() {
+        let manifest = include_str!("../Cargo.toml");
+        assert!(!manifest.contains("selvedge-core"), "selvedge-mock must not depend on selvedge-core");
+    }
+}

@@ -1,0 +1,69 @@
+//! `selvedge demo`: the main job on the built-in default — generate the tapestry, train,
+//! render its test views and print PSNR/SSIM.
+
+use anyhow::Result;
+use clap::Args;
+use std::path::PathBuf;
+
+/// Arguments of `selvedge demo`.
+#[derive(Args, Debug, Clone)]
+pub struct DemoArgs {
+    /// Working folder for the scene, model and renders.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Training seconds.
+    #[arg(long, default_value_t = 300.0)]
+    pub seconds: f64,
+    /// Image resolution of the generated scene.
+    #[arg(long, default_value_t = 256)]
+    pub res: u32,
+    /// Seed for the scene and training.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// Runs the command.
+pub fn run(a: DemoArgs) -> Result<()> {
+    let scene = a.out.join("scene");
+    let model = a.out.join("model.safetensors");
+    let pred = a.out.join("test_renders");
+    eprintln!("[1/4] generating the tapestry scene in {}", scene.display());
+    super::scene::run(super::scene::SceneArgs {
+        preset: "tapestry".into(),
+        out: scene.clone(),
+        res: a.res,
+        train_views: 60,
+        test_views: 12,
+        seed: a.seed,
+        displacement: None,
+        json: false,
+    })?;
+    eprintln!("[2/4] training for {} s", a.seconds);
+    super::train::run(super::train::TrainArgs {
+        data: scene.clone(),
+        out: model.clone(),
+        seconds: Some(a.seconds),
+        steps: None,
+        seed: a.seed,
+        holdout: "test".into(),
+        eval_every: 30.0,
+        json: false,
+    })?;
+    eprintln!("[3/4] rendering the test views to {}", pred.display());
+    super::render::run(super::render::RenderArgs {
+        model,
+        data: scene.clone(),
+        split: "test".into(),
+        out: pred.clone(),
+        json: false,
+    })?;
+    eprintln!("[4/4] scoring against the generator's ground truth");
+    super::eval::run(super::eval::EvalArgs {
+        data: scene,
+        split: "test".into(),
+        pred,
+        background: "white".into(),
+        json: false,
+    })?;
+    Ok(())
+}

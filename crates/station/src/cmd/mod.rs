@@ -1,0 +1,8 @@
+//! One module per subcommand.
+
+pub mod demo;
+pub mod eval;
+pub mod filter;
+pub mod render;
+pub mod scene;
+pub mod train;

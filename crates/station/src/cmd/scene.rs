@@ -1,0 +1,69 @@
+//! `selvedge scene`: writes a synthetic textile scene with exact ground truth as a
+//! transforms.json dataset (plus scene.toml and rest_offset.csv).
+
+use crate::output::print_json;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use selvedge_synth::{generate_tapestry, TapestryOptions};
+use selvedge_types::scene::DisplacementField;
+use std::path::PathBuf;
+
+/// Arguments of `selvedge scene`.
+#[derive(Args, Debug, Clone)]
+pub struct SceneArgs {
+    /// Which scene: `tapestry` (a hanging woven sheet with an embroidered motif).
+    #[arg(long, default_value = "tapestry")]
+    pub preset: String,
+    /// Output dataset folder (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Image width and height in pixels.
+    #[arg(long, default_value_t = 256)]
+    pub res: u32,
+    /// Training views.
+    #[arg(long, default_value_t = 60)]
+    pub train_views: usize,
+    /// Test views.
+    #[arg(long, default_value_t = 12)]
+    pub test_views: usize,
+    /// Seed (same seed, same bytes).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Also render the test cameras with the sheet deformed by this displacement field
+    /// (DESIGN §8 CSV) as split `deformed_test`.
+    #[arg(long)]
+    pub displacement: Option<PathBuf>,
+    /// Print a JSON summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs the command.
+pub fn run(a: SceneArgs) -> Result<()> {
+    if a.preset != "tapestry" {
+        bail!("--preset {:?}: unknown scene preset (available: tapestry)", a.preset);
+    }
+    if !(8..=4096).contains(&a.res) {
+        bail!("--res {}: must be between 8 and 4096", a.res);
+    }
+    let displacement = match &a.displacement {
+        Some(p) => Some(DisplacementField::load(p)?),
+        None => None,
+    };
+    let opts = TapestryOptions {
+        resolution: a.res,
+        train_views: a.train_views,
+        test_views: a.test_views,
+        seed: a.seed,
+        displacement,
+        ..TapestryOptions::default()
+    };
+    let summary =
+        generate_tapestry(&opts, &a.out).with_context(|| format!("writing the scene to {}", a.out.display()))?;
+    if a.json {
+        print_json(&summary)?;
+    } else {
+        eprintln!("wrote the tapestry scene to {}", a.out.display());
+    }
+    Ok(())
+}

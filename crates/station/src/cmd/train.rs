@@ -1,0 +1,236 @@
+//! `selvedge train`: fits a model to a dataset's training split within a step or time
+//! budget, reporting loss, throughput and held-out PSNR as it goes.
+
+use crate::output::print_json;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use selvedge_core::checkpoint;
+use selvedge_core::dataset::Dataset;
+use selvedge_core::metrics::psnr;
+use selvedge_core::render::RenderOptions;
+use selvedge_core::rgba::RgbaImage;
+use selvedge_core::train::Trainer;
+use selvedge_core::{ModelConfig, NerfModel, TrainConfig};
+use selvedge_types::{Clock, MonotonicClock};
+use std::path::PathBuf;
+
+/// Arguments of `selvedge train`.
+#[derive(Args, Debug, Clone)]
+pub struct TrainArgs {
+    /// Dataset folder (transforms_train.json, images).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Where to write the model (safetensors).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Training budget in wall-clock seconds.
+    #[arg(long, conflicts_with = "steps")]
+    pub seconds: Option<f64>,
+    /// Training budget in optimiser steps.
+    #[arg(long)]
+    pub steps: Option<u32>,
+    /// Random seed (with the same thread count, the same seed gives the same model).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Held-out split for progress PSNR (skipped when the dataset has none).
+    #[arg(long, default_value = "test")]
+    pub holdout: String,
+    /// Seconds between held-out evaluations.
+    #[arg(long, default_value_t = 30.0)]
+    pub eval_every: f64,
+    /// Print JSON lines (progress, then a summary) instead of a progress bar.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One point of the training curve.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct CurvePoint {
+    /// Training seconds (evaluation time excluded).
+    pub seconds: f64,
+    /// Steps so far.
+    pub step: u32,
+    /// Held-out PSNR of the first held-out view, on white.
+    pub holdout_psnr_db: f64,
+}
+
+/// What a training run did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TrainSummary {
+    /// The model file written.
+    pub model: PathBuf,
+    /// Steps taken.
+    pub steps: u32,
+    /// Training seconds.
+    pub seconds: f64,
+    /// Rays per second.
+    pub rays_per_second: f64,
+    /// Network samples per second (forward + backward).
+    pub samples_per_second: f64,
+    /// Trainable parameters.
+    pub parameters: usize,
+    /// Final running loss.
+    pub loss: f32,
+    /// Held-out PSNR at the end (first held-out view).
+    pub holdout_psnr_db: Option<f64>,
+    /// Held-out PSNR over time.
+    pub curve: Vec<CurvePoint>,
+    /// Peak resident memory of the process (Linux VmHWM), MiB.
+    pub peak_rss_mib: Option<f64>,
+}
+
+/// Peak resident set size of this process in MiB, from /proc/self/status (Linux only).
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// Runs the command.
+pub fn run(a: TrainArgs) -> Result<TrainSummary> {
+    if a.seconds.is_none() && a.steps.is_none() {
+        bail!("give a budget: --seconds S or --steps N");
+    }
+    if let Some(s) = a.seconds {
+        if !(s > 0.0 && s.is_finite()) {
+            bail!("--seconds {s}: must be a positive number");
+        }
+    }
+    let clock = MonotonicClock::new();
+    let data = Dataset::load(&a.data, "train")
+        .with_context(|| format!("loading the training split of {}", a.data.display()))?;
+    if data.frames.is_empty() {
+        bail!("{}: the training split has no frames", data.json_path.display());
+    }
+    let aabb = data.aabb.with_context(|| {
+        format!("{}: could not determine the scene box (add \"aabb\" or \"aabb_scale\")", data.json_path.display())
+    })?;
+    let holdout = Dataset::load(&a.data, &a.holdout).ok().filter(|d| !d.frames.is_empty());
+    let cameras: Vec<_> = data.frames.iter().map(|f| f.camera).collect();
+    let config = ModelConfig::for_scene(&aabb, &cameras);
+    let model = NerfModel::new(config, aabb, a.seed);
+    let parameters = model.field.parameter_count();
+    let mut trainer = Trainer::new(model, &data, TrainConfig::default(), a.seed);
+    let bar = if a.json {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(1000);
+        b.set_style(
+            ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {percent:>3}% {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b
+    };
+    let t_start = clock.now();
+    let mut eval_time = 0.0;
+    let mut last_eval = 0.0;
+    let (mut rays, mut samples) = (0u64, 0u64);
+    let mut curve = Vec::new();
+    let mut last_loss = 0.0;
+    let mut ema_mse: Option<f32> = None;
+    let holdout_psnr = |m: &NerfModel| -> Option<f64> {
+        let d = holdout.as_ref()?;
+        let f = &d.frames[0];
+        let v = m.render_view(&f.camera, &RenderOptions::default());
+        let img = RgbaImage::from_rgba_f32(v.width, v.height, &v.rgba).ok()?;
+        psnr(&f.image.composite([1.0; 3]), &img.composite([1.0; 3])).ok()
+    };
+    loop {
+        let elapsed = clock.now().seconds_since(t_start) - eval_time;
+        let progress = match (a.seconds, a.steps) {
+            (Some(s), _) => elapsed / s,
+            (None, Some(n)) => trainer.steps() as f64 / n.max(1) as f64,
+            (None, None) => 1.0,
+        };
+        if progress >= 1.0 {
+            break;
+        }
+        let st = trainer.step(progress as f32);
+        rays += st.rays as u64;
+        samples += st.samples as u64;
+        last_loss = st.loss;
+        let m = ema_mse.map_or(st.mse, |e| 0.95 * e + 0.05 * st.mse);
+        ema_mse = Some(m);
+        let elapsed = clock.now().seconds_since(t_start) - eval_time;
+        if holdout.is_some() && elapsed - last_eval >= a.eval_every {
+            let t0 = clock.now();
+            if let Some(p) = holdout_psnr(trainer.model()) {
+                curve.push(CurvePoint { seconds: elapsed, step: st.step, holdout_psnr_db: p });
+                if a.json {
+                    print_json(
+                        &serde_json::json!({"event": "holdout", "seconds": elapsed, "step": st.step, "psnr_db": p}),
+                    )?;
+                }
+            }
+            eval_time += clock.now().seconds_since(t0);
+            last_eval = elapsed;
+        }
+        if st.step % 10 == 0 {
+            let sps = samples as f64 / elapsed.max(1e-9);
+            let train_psnr = -10.0 * (m.max(1e-12) as f64).log10();
+            let hold = curve.last().map(|c| format!(" held-out {:.2} dB", c.holdout_psnr_db)).unwrap_or_default();
+            bar.set_position((progress * 1000.0) as u64);
+            bar.set_message(format!(
+                "step {} loss {:.5} train {:.2} dB{} | {:.2} M samples/s, {:.0} k rays/s, {:.1} spr, occ {:.1}%",
+                st.step,
+                st.loss,
+                train_psnr,
+                hold,
+                sps / 1e6,
+                rays as f64 / elapsed.max(1e-9) / 1e3,
+                st.samples as f64 / st.rays.max(1) as f64,
+                st.occupied * 100.0
+            ));
+            if a.json && st.step % 100 == 0 {
+                print_json(&serde_json::json!({
+                    "event": "progress", "step": st.step, "seconds": elapsed, "loss": st.loss,
+                    "train_psnr_db": train_psnr, "samples_per_second": sps, "lr": st.lr
+                }))?;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let seconds = clock.now().seconds_since(t_start) - eval_time;
+    let model = trainer.model();
+    let final_psnr = holdout_psnr(model);
+    if let Some(p) = final_psnr {
+        curve.push(CurvePoint { seconds, step: trainer.steps(), holdout_psnr_db: p });
+    }
+    let summary = TrainSummary {
+        model: a.out.clone(),
+        steps: trainer.steps(),
+        seconds,
+        rays_per_second: rays as f64 / seconds.max(1e-9),
+        samples_per_second: samples as f64 / seconds.max(1e-9),
+        parameters,
+        loss: last_loss,
+        holdout_psnr_db: final_psnr,
+        curve,
+        peak_rss_mib: peak_rss_mib(),
+    };
+    if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    }
+    let extra = vec![
+        ("training".to_string(), serde_json::to_string(&summary)?),
+        ("dataset".to_string(), data.dir.display().to_string()),
+    ];
+    checkpoint::save(model, &a.out, &extra)?;
+    if a.json {
+        print_json(&summary)?;
+    } else {
+        eprintln!(
+            "trained {} steps in {:.1} s ({:.2} M samples/s, {:.0} k rays/s, {} parameters){}; wrote {}",
+            summary.steps,
+            summary.seconds,
+            summary.samples_per_second / 1e6,
+            summary.rays_per_second / 1e3,
+            summary.parameters,
+            final_psnr.map(|p| format!(", held-out PSNR {p:.2} dB")).unwrap_or_default(),
+            a.out.display()
+        );
+    }
+    Ok(summary)
+}

@@ -1,0 +1,56 @@
+//! `selvedge`: the exhibition station's command line. It wires the layers together
+//! (scene generation, training, rendering, evaluation, the demo); only this crate knows
+//! all of them, reads configs and creates channels (DESIGN §1).
+
+mod cmd;
+mod output;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Selvedge: textile artworks as neural radiance fields that answer touch.
+#[derive(Parser, Debug)]
+#[command(name = "selvedge", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Generate a synthetic textile scene (exact ground truth) as a transforms.json dataset.
+    Scene(cmd::scene::SceneArgs),
+    /// Train a hash-grid radiance field on a dataset's training split.
+    Train(cmd::train::TrainArgs),
+    /// Render every view of a dataset split with a trained model.
+    Render(cmd::render::RenderArgs),
+    /// Score rendered views against a split's images (PSNR, SSIM).
+    Eval(cmd::eval::EvalArgs),
+    /// Signal filters over CSV streams (One Euro).
+    Filter(cmd::filter::FilterArgs),
+    /// The whole pipeline on the built-in tapestry: scene, train, render, eval.
+    Demo(cmd::demo::DemoArgs),
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_env("SELVEDGE_LOG"))
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Scene(a) => cmd::scene::run(a),
+        Command::Train(a) => cmd::train::run(a).map(|_| ()),
+        Command::Render(a) => cmd::render::run(a).map(|_| ()),
+        Command::Eval(a) => cmd::eval::run(a).map(|_| ()),
+        Command::Filter(a) => cmd::filter::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

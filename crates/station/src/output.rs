@@ -1,0 +1,47 @@
+//! Shared command-line helpers: background colours and JSON printing.
+
+use anyhow::{bail, Result};
+
+/// Parses a background colour: `white`, `black`, or `r,g,b` in [0, 1].
+pub fn parse_background(s: &str) -> Result<[f32; 3]> {
+    match s {
+        "white" => Ok([1.0; 3]),
+        "black" => Ok([0.0; 3]),
+        _ => {
+            let parts: Vec<&str> = s.split(',').collect();
+            if parts.len() != 3 {
+                bail!("--background {s:?}: expected white, black or r,g,b with values in [0,1]");
+            }
+            let mut c = [0f32; 3];
+            for (k, p) in parts.iter().enumerate() {
+                let v: f32 =
+                    p.trim().parse().map_err(|_| anyhow::anyhow!("--background {s:?}: {p:?} is not a number"))?;
+                if !(0.0..=1.0).contains(&v) {
+                    bail!("--background {s:?}: {v} is outside [0, 1]");
+                }
+                c[k] = v;
+            }
+            Ok(c)
+        }
+    }
+}
+
+/// Prints one JSON document on its own line.
+pub fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
+    println!("{}", serde_json::to_string(value)?);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backgrounds_parse_and_bad_ones_are_named() {
+        assert_eq!(parse_background("white").ok(), Some([1.0; 3]));
+        assert_eq!(parse_background("0,0.5,1").ok(), Some([0.0, 0.5, 1.0]));
+        assert!(parse_background("2,0,0").is_err());
+        let e = parse_background("red").err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("red"));
+    }
+}

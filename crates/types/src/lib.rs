@@ -1,0 +1,10 @@
+//! Plain-data types that cross Selvedge's layers: timestamps, the [`Clock`] trait, and the
+//! file formats every layer shares (`scene.toml`, displacement fields).
+//!
+//! This crate depends on nothing else in the workspace and holds no handles or locks, so
+//! everything here can travel over channels, be recorded and be replayed.
+
+pub mod clock;
+pub mod scene;
+
+pub use clock::{Clock, MonotonicClock, Timestamp, VirtualClock};
