@@ -66,8 +66,11 @@ pub struct TrainSummary {
     pub seconds: f64,
     /// Rays per second.
     pub rays_per_second: f64,
-    /// Network samples per second (forward + backward).
+    /// Network samples per second through the full forward + backward pass.
     pub samples_per_second: f64,
+    /// Samples per second through the density-only early-termination pass (every marched
+    /// sample takes it; those in front of the termination point then take the full pass).
+    pub marched_per_second: f64,
     /// Trainable parameters.
     pub parameters: usize,
     /// Final running loss.
@@ -107,7 +110,11 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
     let aabb = data.aabb.with_context(|| {
         format!("{}: could not determine the scene box (add \"aabb\" or \"aabb_scale\")", data.json_path.display())
     })?;
-    let holdout = Dataset::load(&a.data, &a.holdout).ok().filter(|d| !d.frames.is_empty());
+    // Only the first held-out view is used: load its camera and image, not the whole split.
+    let holdout = Dataset::load_cameras_only(&a.data, &a.holdout)
+        .ok()
+        .and_then(|c| c.frames.into_iter().next())
+        .and_then(|f| RgbaImage::load_png(&f.image_path).ok().map(|img| (f.camera, img)));
     let cameras: Vec<_> = data.frames.iter().map(|f| f.camera).collect();
     let config = ModelConfig::for_scene(&aabb, &cameras);
     let model = NerfModel::new(config, aabb, a.seed);
@@ -126,16 +133,15 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
     let t_start = clock.now();
     let mut eval_time = 0.0;
     let mut last_eval = 0.0;
-    let (mut rays, mut samples) = (0u64, 0u64);
+    let (mut rays, mut samples, mut marched) = (0u64, 0u64, 0u64);
     let mut curve = Vec::new();
     let mut last_loss = 0.0;
     let mut ema_mse: Option<f32> = None;
     let holdout_psnr = |m: &NerfModel| -> Option<f64> {
-        let d = holdout.as_ref()?;
-        let f = &d.frames[0];
-        let v = m.render_view(&f.camera, &RenderOptions::default());
+        let (camera, truth) = holdout.as_ref()?;
+        let v = m.render_view(camera, &RenderOptions::default());
         let img = RgbaImage::from_rgba_f32(v.width, v.height, &v.rgba).ok()?;
-        psnr(&f.image.composite([1.0; 3]), &img.composite([1.0; 3])).ok()
+        psnr(&truth.composite([1.0; 3]), &img.composite([1.0; 3])).ok()
     };
     loop {
         let elapsed = clock.now().seconds_since(t_start) - eval_time;
@@ -150,6 +156,7 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
         let st = trainer.step(progress as f32);
         rays += st.rays as u64;
         samples += st.samples as u64;
+        marched += st.marched as u64;
         last_loss = st.loss;
         let m = ema_mse.map_or(st.mse, |e| 0.95 * e + 0.05 * st.mse);
         ema_mse = Some(m);
@@ -204,6 +211,7 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
         seconds,
         rays_per_second: rays as f64 / seconds.max(1e-9),
         samples_per_second: samples as f64 / seconds.max(1e-9),
+        marched_per_second: marched as f64 / seconds.max(1e-9),
         parameters,
         loss: last_loss,
         holdout_psnr_db: final_psnr,
