@@ -166,15 +166,7 @@ mod tests {
     use super::*;
 
     fn sheet() -> SheetSpec {
-        SheetSpec {
-            width_m: 1.0,
-            height_m: 1.4,
-            origin_m: [-0.5, -0.7, 0.0],
-            s_axis: [1.0, 0.0, 0.0],
-            t_axis: [0.0, 1.0, 0.0],
-            band_m: 0.02,
-            rest_offset: None,
-        }
+        SheetSpec { rest_offset: None, ..crate::dataset::tapestry_scene().sheet }
     }
 
     #[test]
