@@ -53,17 +53,29 @@ impl GridLevel {
             base[a] = i;
             frac[a] = x - i as f32;
         }
+        // Per-axis terms of the two corner coordinates, combined per corner below.
+        let (tx, ty, tz) = if self.dense {
+            let s = self.resolution + 1;
+            let (sy, sz) = (s, s * s);
+            ([base[0], base[0] + 1], [base[1] * sy, (base[1] + 1) * sy], [base[2] * sz, (base[2] + 1) * sz])
+        } else {
+            (
+                [base[0], base[0] + 1],
+                [base[1].wrapping_mul(HASH_PRIMES[1]), (base[1] + 1).wrapping_mul(HASH_PRIMES[1])],
+                [base[2].wrapping_mul(HASH_PRIMES[2]), (base[2] + 1).wrapping_mul(HASH_PRIMES[2])],
+            )
+        };
+        let wx = [1.0 - frac[0], frac[0]];
+        let wy = [1.0 - frac[1], frac[1]];
+        let wz = [1.0 - frac[2], frac[2]];
+        let mask = self.size.wrapping_sub(1);
         let mut idx = [0u32; 8];
         let mut w = [0f32; 8];
         for c in 0..8 {
-            let dx = (c & 1) as u32;
-            let dy = ((c >> 1) & 1) as u32;
-            let dz = ((c >> 2) & 1) as u32;
-            idx[c] = self.offset + self.index(base[0] + dx, base[1] + dy, base[2] + dz);
-            let wx = if dx == 1 { frac[0] } else { 1.0 - frac[0] };
-            let wy = if dy == 1 { frac[1] } else { 1.0 - frac[1] };
-            let wz = if dz == 1 { frac[2] } else { 1.0 - frac[2] };
-            w[c] = wx * wy * wz;
+            let (dx, dy, dz) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
+            let local = if self.dense { tx[dx] + ty[dy] + tz[dz] } else { (tx[dx] ^ ty[dy] ^ tz[dz]) & mask };
+            idx[c] = self.offset + local;
+            w[c] = wx[dx] * wy[dy] * wz[dz];
         }
         (idx, frac, w)
     }
@@ -176,16 +188,45 @@ impl HashGrid {
         }
     }
 
-    /// Encodes a block of positions; `out` is row-major `[n × L·F]`.
+    /// Encodes a block of positions; `out` is row-major `[n × L·F]`. Level-major: all
+    /// samples of the block visit one level's table before the next, so that table stays
+    /// in cache.
     pub fn encode_batch(&self, positions: &[[f32; 3]], out: &mut [f32]) {
+        match self.features() {
+            1 => self.encode_batch_f::<1>(positions, out),
+            2 => self.encode_batch_f::<2>(positions, out),
+            4 => self.encode_batch_f::<4>(positions, out),
+            8 => self.encode_batch_f::<8>(positions, out),
+            _ => {
+                let d = self.output_dim();
+                for (p, o) in positions.iter().zip(out.chunks_exact_mut(d)) {
+                    self.encode(*p, o);
+                }
+            }
+        }
+    }
+
+    fn encode_batch_f<const F: usize>(&self, positions: &[[f32; 3]], out: &mut [f32]) {
         let d = self.output_dim();
-        for (p, o) in positions.iter().zip(out.chunks_exact_mut(d)) {
-            self.encode(*p, o);
+        let table: &[[f32; F]] = self.params.as_chunks::<F>().0;
+        for (l, level) in self.levels.iter().enumerate() {
+            for (p, o) in positions.iter().zip(out.chunks_exact_mut(d)) {
+                let (idx, _, w) = level.cell(*p);
+                let mut acc = [0f32; F];
+                for c in 0..8 {
+                    let e = &table[idx[c] as usize];
+                    for k in 0..F {
+                        acc[k] += w[c] * e[k];
+                    }
+                }
+                o[l * F..(l + 1) * F].copy_from_slice(&acc);
+            }
         }
     }
 
     /// Accumulates dL/d(table) for a block: `d_out` is `[n × L·F]`; gradients are added to
-    /// `grad` (same layout as `params`) and touched entries are marked.
+    /// `grad` (same layout as `params`) and touched entries are marked. Level-major, like
+    /// [`encode_batch`](Self::encode_batch).
     pub fn backward_batch(
         &self,
         positions: &[[f32; 3]],
@@ -193,16 +234,46 @@ impl HashGrid {
         grad: &mut [f32],
         touched: &mut TouchedEntries,
     ) {
-        let f = self.features();
+        match self.features() {
+            1 => self.backward_batch_f::<1>(positions, d_out, grad, touched),
+            2 => self.backward_batch_f::<2>(positions, d_out, grad, touched),
+            4 => self.backward_batch_f::<4>(positions, d_out, grad, touched),
+            8 => self.backward_batch_f::<8>(positions, d_out, grad, touched),
+            f => {
+                let d = self.output_dim();
+                for (p, g) in positions.iter().zip(d_out.chunks_exact(d)) {
+                    for (l, level) in self.levels.iter().enumerate() {
+                        let (idx, _, w) = level.cell(*p);
+                        for c in 0..8 {
+                            let base = idx[c] as usize * f;
+                            for k in 0..f {
+                                grad[base + k] += w[c] * g[l * f + k];
+                            }
+                            touched.insert(idx[c]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn backward_batch_f<const F: usize>(
+        &self,
+        positions: &[[f32; 3]],
+        d_out: &[f32],
+        grad: &mut [f32],
+        touched: &mut TouchedEntries,
+    ) {
         let d = self.output_dim();
-        for (p, g) in positions.iter().zip(d_out.chunks_exact(d)) {
-            for (l, level) in self.levels.iter().enumerate() {
-                let gl = &g[l * f..(l + 1) * f];
+        let g_entries: &mut [[f32; F]] = grad.as_chunks_mut::<F>().0;
+        for (l, level) in self.levels.iter().enumerate() {
+            for (p, g) in positions.iter().zip(d_out.chunks_exact(d)) {
+                let mut gl = [0f32; F];
+                gl.copy_from_slice(&g[l * F..(l + 1) * F]);
                 let (idx, _, w) = level.cell(*p);
                 for c in 0..8 {
-                    let base = idx[c] as usize * f;
-                    let dst = &mut grad[base..base + f];
-                    for k in 0..f {
+                    let dst = &mut g_entries[idx[c] as usize];
+                    for k in 0..F {
                         dst[k] += w[c] * gl[k];
                     }
                     touched.insert(idx[c]);

@@ -107,6 +107,15 @@ impl FieldBatch {
     pub fn is_empty(&self) -> bool {
         self.positions.is_empty()
     }
+    /// The hash-grid encodings of the last density pass, `[n × L·F]`.
+    pub fn encoding(&self) -> &[f32] {
+        &self.enc
+    }
+    /// The encoding buffer, for [`NerfField::forward_encoded`]: it must hold one row per
+    /// position, each the encoding of that position.
+    pub fn encoding_mut(&mut self) -> &mut Vec<f32> {
+        &mut self.enc
+    }
 }
 
 /// Gradients of the loss w.r.t. every parameter of a [`NerfField`].
@@ -172,7 +181,13 @@ impl NerfField {
         let d = self.grid.output_dim();
         b.enc.resize(n * d, 0.0);
         self.grid.encode_batch(&b.positions, &mut b.enc);
-        self.density.forward(&b.enc, n, &mut b.dens);
+        self.density_from_encoding(b);
+    }
+
+    /// The density MLP on `b`'s encodings (already in [`FieldBatch::encoding_mut`]).
+    fn density_from_encoding(&self, b: &mut FieldBatch) {
+        let n = b.len();
+        self.density.forward(&b.enc[..n * self.grid.output_dim()], n, &mut b.dens);
         b.sigma.clear();
         b.sigma.extend(b.dens.output().chunks_exact(DENSITY_OUT).map(|o| density_activation(o[0])));
     }
@@ -180,6 +195,18 @@ impl NerfField {
     /// Density and colour of every sample in `b`, keeping what the backward pass needs.
     pub fn forward(&self, b: &mut FieldBatch) {
         self.forward_density(b);
+        self.colour_from_density(b);
+    }
+
+    /// As [`forward`](Self::forward), but `b`'s encodings were already written (e.g. kept
+    /// from an earlier density-only pass over the same positions), so the hash grid is not
+    /// read again.
+    pub fn forward_encoded(&self, b: &mut FieldBatch) {
+        self.density_from_encoding(b);
+        self.colour_from_density(b);
+    }
+
+    fn colour_from_density(&self, b: &mut FieldBatch) {
         let n = b.len();
         b.colour_in.resize(n * COLOUR_IN, 0.0);
         let dens_out = b.dens.output();
@@ -368,6 +395,35 @@ mod tests {
             pm[a] -= h;
             let fd = (eval(pp) - eval(pm)) / (2.0 * h);
             assert!((fd - g[a]).abs() < 2e-2 * (1.0 + fd.abs()), "axis {a}: fd {fd} vs {}", g[a]);
+        }
+    }
+
+    #[test]
+    fn forward_from_kept_encodings_matches_forward() {
+        let f = field();
+        let mut a = batch();
+        f.forward(&mut a);
+        let mut b = batch();
+        let enc = a.encoding().to_vec();
+        *b.encoding_mut() = enc;
+        f.forward_encoded(&mut b);
+        assert_eq!(a.sigma, b.sigma);
+        assert_eq!(a.rgb, b.rgb);
+    }
+
+    #[test]
+    fn batch_encoding_matches_single_point_encoding() {
+        let f = field();
+        let b = batch();
+        let d = f.grid.output_dim();
+        let mut all = vec![0.0; b.len() * d];
+        f.grid.encode_batch(&b.positions, &mut all);
+        for (s, p) in b.positions.iter().enumerate() {
+            let mut one = vec![0.0; d];
+            f.grid.encode(*p, &mut one);
+            for k in 0..d {
+                assert!((one[k] - all[s * d + k]).abs() < 1e-6, "sample {s} feature {k}");
+            }
         }
     }
 

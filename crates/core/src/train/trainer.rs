@@ -19,8 +19,11 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
 
-/// Samples evaluated together in one block of the forward/backward pass.
-const BLOCK_SAMPLES: usize = 2048;
+/// Marched samples per block of rays; the block's density rounds and its full
+/// forward/backward pass (on the samples in front of each ray's termination) run together.
+const MARCH_BLOCK_SAMPLES: usize = 8192;
+/// Samples per ray in one density-only round of early termination.
+const ROUND_SAMPLES: usize = 16;
 
 /// What one training step did.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -51,6 +54,8 @@ struct Task {
     rays: Vec<RayItem>,
     d_sigma: Vec<f32>,
     d_rgb: Vec<f32>,
+    owner: Vec<u32>,
+    enc_store: Vec<f32>,
     loss: f64,
     sq: f64,
     samples: u64,
@@ -66,6 +71,7 @@ struct RayItem {
     start: usize,
     end: usize,
     used: usize,
+    trans: f32,
 }
 
 /// Trains a [`NerfModel`] on a dataset's training split.
@@ -109,6 +115,8 @@ impl<'a> Trainer<'a> {
                 rays: Vec::new(),
                 d_sigma: Vec::new(),
                 d_rgb: Vec::new(),
+                owner: Vec::new(),
+                enc_store: Vec::new(),
                 loss: 0.0,
                 sq: 0.0,
                 samples: 0,
@@ -356,48 +364,86 @@ fn run_task(
         let target = [0, 1, 2].map(|c| px[c] * px[3] + bg[c] * (1.0 - px[3]));
         let start = task.t.len();
         march(&ray, &model.occupancy, params, rng.gen::<f32>(), &mut task.t);
-        task.rays.push(RayItem { origin: ray.origin, dir: ray.dir, target, bg, start, end: task.t.len(), used: 0 });
+        task.rays.push(RayItem {
+            origin: ray.origin,
+            dir: ray.dir,
+            target,
+            bg,
+            start,
+            end: task.t.len(),
+            used: 0,
+            trans: 1.0,
+        });
     }
-    // Early termination, as rendering does it: a density-only pass over every marched
-    // sample finds where each ray's transmittance falls below MIN_TRANSMITTANCE; samples
-    // behind that point (e.g. behind an opaque sheet) take no part in the full pass.
+    // Early termination, as rendering does it: rays of a block advance together through
+    // density-only rounds of ROUND_SAMPLES samples until their transmittance falls below
+    // MIN_TRANSMITTANCE, so samples behind an opaque surface (e.g. the half of the box
+    // behind a sheet, never observed and so never carved) are mostly never evaluated;
+    // the samples in front of the termination point then take the full pass.
     let dt = params.step;
+    let enc_dim = model.field.grid.output_dim();
     let mut r0 = 0;
     while r0 < task.rays.len() {
         let mut r1 = r0;
         let mut count = 0;
-        while r1 < task.rays.len() && (count == 0 || count + (task.rays[r1].end - task.rays[r1].start) <= BLOCK_SAMPLES)
+        while r1 < task.rays.len()
+            && (count == 0 || count + (task.rays[r1].end - task.rays[r1].start) <= MARCH_BLOCK_SAMPLES)
         {
             count += task.rays[r1].end - task.rays[r1].start;
             r1 += 1;
         }
         let b = &mut task.batch;
-        b.clear();
-        for r in &task.rays[r0..r1] {
-            for &t in &task.t[r.start..r.end] {
-                b.positions.push(model.cube.to_unit(r.origin + r.dir * t));
-            }
-        }
-        task.marched += b.len() as u64;
-        if !b.is_empty() {
-            model.field.forward_density(b);
-        }
-        let mut off = 0;
+        let block_first = task.rays[r0].start;
+        task.enc_store.resize((task.rays[r1 - 1].end - block_first) * enc_dim, 0.0);
         for r in task.rays[r0..r1].iter_mut() {
-            let n = r.end - r.start;
-            let mut trans = 1.0f32;
-            let mut used = 0;
-            for &s in &b.sigma[off..off + n] {
-                if trans < MIN_TRANSMITTANCE {
-                    break;
+            r.used = 0;
+            r.trans = 1.0;
+        }
+        loop {
+            b.clear();
+            task.owner.clear();
+            for (k, r) in task.rays[r0..r1].iter().enumerate() {
+                if r.trans < MIN_TRANSMITTANCE {
+                    continue;
                 }
-                trans *= (-s * dt).exp();
-                used += 1;
+                let from = r.start + r.used;
+                let to = r.end.min(from + ROUND_SAMPLES);
+                for &t in &task.t[from..to] {
+                    b.positions.push(model.cube.to_unit(r.origin + r.dir * t));
+                    task.owner.push(k as u32);
+                }
             }
-            r.used = used;
-            off += n;
+            if b.is_empty() {
+                break;
+            }
+            task.marched += b.len() as u64;
+            model.field.forward_density(b);
+            // Keep each sample's encoding (by its index in `task.t`, relative to the block)
+            // so the full pass does not read the hash grid again.
+            for (j, (&k, &s)) in task.owner.iter().zip(&b.sigma).enumerate() {
+                let r = &mut task.rays[r0 + k as usize];
+                if r.trans >= MIN_TRANSMITTANCE {
+                    r.trans *= (-s * dt).exp();
+                    let slot = r.start + r.used - block_first;
+                    task.enc_store[slot * enc_dim..(slot + 1) * enc_dim]
+                        .copy_from_slice(&b.encoding()[j * enc_dim..(j + 1) * enc_dim]);
+                    r.used += 1;
+                }
+            }
+            // Rays that still see through but have no samples left are done too.
+            for r in task.rays[r0..r1].iter_mut() {
+                if r.start + r.used >= r.end {
+                    r.trans = 0.0;
+                }
+            }
         }
         b.clear();
+        let enc = b.encoding_mut();
+        enc.clear();
+        for r in &task.rays[r0..r1] {
+            let (a, z) = ((r.start - block_first) * enc_dim, (r.start + r.used - block_first) * enc_dim);
+            enc.extend_from_slice(&task.enc_store[a..z]);
+        }
         for r in &task.rays[r0..r1] {
             for &t in &task.t[r.start..r.start + r.used] {
                 b.positions.push(model.cube.to_unit(r.origin + r.dir * t));
@@ -405,7 +451,7 @@ fn run_task(
             }
         }
         if !b.is_empty() {
-            model.field.forward(b);
+            model.field.forward_encoded(b);
         }
         task.d_sigma.resize(b.len(), 0.0);
         task.d_rgb.resize(b.len() * 3, 0.0);
