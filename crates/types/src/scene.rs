@@ -684,7 +684,7 @@ impl DisplacementField {
                 "the grid needs at least 2 nodes along s (t changes after the first row)",
             ));
         }
-        if rows.len() % nx != 0 {
+        if !rows.len().is_multiple_of(nx) {
             let (last_line, _) = rows[rows.len() - 1];
             return Err(SceneError::csv(
                 o,

@@ -171,7 +171,7 @@ impl<'a> Trainer<'a> {
     /// spent) drives the learning-rate schedule.
     pub fn step(&mut self, progress: f32) -> StepStats {
         self.step += 1;
-        if self.step % self.cfg.occupancy_interval.max(1) == 0 {
+        if self.step.is_multiple_of(self.cfg.occupancy_interval.max(1)) {
             self.refresh_occupancy();
         }
         let n_tasks = self.tasks.len();
