@@ -51,14 +51,7 @@ fn main() {
     };
     let model = NerfModel::new(ModelConfig::for_scene(&aabb, &cams), aabb, 0);
     println!("parameters: {}", model.field.parameter_count());
-    let mut cfg = TrainConfig::default();
-    if let Some(d) = std::env::var("DECAY").ok().and_then(|v| v.parse().ok()) {
-        cfg.occupancy_decay = d;
-    }
-    if let Some(d) = std::env::var("INTERVAL").ok().and_then(|v| v.parse().ok()) {
-        cfg.occupancy_interval = d;
-    }
-    let mut t = Trainer::new(model, &data, cfg, 0);
+    let mut t = Trainer::new(model, &data, TrainConfig::default(), 0);
     let clock = MonotonicClock::new();
     // Warm up past the occupancy warm-up so the measured phase is the steady state.
     for s in 0..300 {
@@ -74,35 +67,10 @@ fn main() {
         last = Some(st);
     }
     let secs = clock.now().seconds_since(t0);
-    front_report(t.model());
     println!(
         "{steps} steps in {secs:.2} s: {:.3} M samples/s, {:.1} k rays/s, {:.1} samples/ray; last {last:?}",
         samples as f64 / secs / 1e6,
         rays as f64 / secs / 1e3,
         samples as f64 / rays as f64
     );
-}
-
-/// Debug: compares the occupancy estimate in the free space in front of the square with
-/// the field's actual density there.
-#[allow(dead_code)]
-pub fn front_report(m: &NerfModel) {
-    use selvedge_core::field::FieldBatch;
-    let g = &m.occupancy;
-    let mut est = Vec::new();
-    let mut b = FieldBatch::default();
-    for i in 0..g.len() {
-        let lo = g.cell_min(g.coords(i));
-        if lo.z > 0.05 && lo.z < 0.2 {
-            est.push(g.density[i]);
-            b.positions.push(m.cube.to_unit(lo + Vec3::splat(0.5 * g.cell_size())));
-        }
-    }
-    m.field.forward_density(&mut b);
-    let q = |v: &mut Vec<f32>| {
-        v.sort_by(|a, b| a.total_cmp(b));
-        [v[0], v[v.len() / 4], v[v.len() / 2], v[3 * v.len() / 4], v[v.len() - 1]]
-    };
-    let mut act = b.sigma.clone();
-    println!("front: grid estimate quantiles {:?}; actual at centres {:?}", q(&mut est), q(&mut act));
 }

@@ -91,6 +91,25 @@ pub fn peak_rss_mib() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
+/// The first view of the held-out split (camera and image) for progress PSNR: only that
+/// view is loaded, not the whole split. A dataset without the split has no progress PSNR;
+/// a split that exists but cannot be read is reported, then training goes on without it.
+fn load_holdout(dir: &std::path::Path, split: &str) -> Option<(selvedge_core::Camera, RgbaImage)> {
+    // split_json_path fails exactly when the split's file does not exist.
+    selvedge_core::dataset::split_json_path(dir, split).ok()?;
+    let loaded = Dataset::load_cameras_only(dir, split)
+        .map_err(|e| e.to_string())
+        .and_then(|c| c.frames.into_iter().next().ok_or_else(|| format!("split {split:?} has no frames")))
+        .and_then(|f| RgbaImage::load_png(&f.image_path).map(|img| (f.camera, img)).map_err(|e| e.to_string()));
+    match loaded {
+        Ok(v) => Some(v),
+        Err(e) => {
+            eprintln!("warning: no held-out PSNR during training: {e}");
+            None
+        }
+    }
+}
+
 /// Runs the command.
 pub fn run(a: TrainArgs) -> Result<TrainSummary> {
     if a.seconds.is_none() && a.steps.is_none() {
@@ -110,11 +129,7 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
     let aabb = data.aabb.with_context(|| {
         format!("{}: could not determine the scene box (add \"aabb\" or \"aabb_scale\")", data.json_path.display())
     })?;
-    // Only the first held-out view is used: load its camera and image, not the whole split.
-    let holdout = Dataset::load_cameras_only(&a.data, &a.holdout)
-        .ok()
-        .and_then(|c| c.frames.into_iter().next())
-        .and_then(|f| RgbaImage::load_png(&f.image_path).ok().map(|img| (f.camera, img)));
+    let holdout = load_holdout(&a.data, &a.holdout);
     let cameras: Vec<_> = data.frames.iter().map(|f| f.camera).collect();
     let config = ModelConfig::for_scene(&aabb, &cameras);
     let model = NerfModel::new(config, aabb, a.seed);
