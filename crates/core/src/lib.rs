@@ -14,6 +14,7 @@ pub mod rgba;
 
 pub use camera::{Aabb, Camera, Ray};
 pub mod checkpoint;
+pub mod physics;
 pub mod config;
 pub mod field;
 pub mod model;

@@ -5,6 +5,8 @@
 //! everything here can travel over channels, be recorded and be replayed.
 
 pub mod clock;
+pub mod load;
+pub mod materials;
 pub mod scene;
 
 pub use clock::{Clock, MonotonicClock, Timestamp, VirtualClock};

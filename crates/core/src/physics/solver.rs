@@ -1,0 +1,217 @@
+//! The static sheet solver: K u = f on the Bogner–Fox–Schmit mesh, by sparse Cholesky.
+//! Linear theory decouples the transverse problem (bending + prestress, u_n) from the
+//! in-plane membrane problem (u_s, u_t); each is factored once and reused.
+
+use std::sync::OnceLock;
+
+use selvedge_types::scene::DisplacementField;
+
+use super::assembly::{assemble_in_plane, assemble_transverse, in_plane_map, transverse_map, DofMap, System};
+use super::loads::LoadCase;
+use super::mesh::{FieldPoint, SheetMesh, DOFS_PER_NODE};
+use super::sparse::Factor;
+use super::{PhysicsError, Sheet};
+
+/// Elements along the sheet's longer side when no mesh size is given.
+pub const DEFAULT_MESH: usize = 48;
+
+/// Static and modal analysis of one sheet on one mesh.
+#[derive(Debug)]
+pub struct SheetSolver {
+    sheet: Sheet,
+    mesh: SheetMesh,
+    transverse_map: DofMap,
+    transverse: System,
+    transverse_factor: OnceLock<Result<Factor, String>>,
+    in_plane_map: DofMap,
+    in_plane: OnceLock<(System, Result<Factor, String>)>,
+}
+
+/// A displacement on the mesh: Hermite nodal values of u_s, u_t and u_n.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SheetDisplacement {
+    mesh: SheetMesh,
+    components: [Vec<f64>; 3],
+}
+
+impl SheetSolver {
+    /// Assembles the transverse system of `sheet` on `mesh` (the in-plane one is
+    /// assembled on first use).
+    pub fn new(sheet: Sheet, mesh: SheetMesh) -> Result<Self, PhysicsError> {
+        if !(mesh.size[0] > 0.0 && mesh.size[1] > 0.0) {
+            return Err(PhysicsError::Numerical(format!("mesh size {:?} must be positive", mesh.size)));
+        }
+        let tmap = transverse_map(&sheet, &mesh);
+        let transverse = assemble_transverse(&sheet, &mesh, &tmap);
+        let pmap = in_plane_map(&sheet, &mesh);
+        Ok(Self {
+            sheet,
+            mesh,
+            transverse_map: tmap,
+            transverse,
+            transverse_factor: OnceLock::new(),
+            in_plane_map: pmap,
+            in_plane: OnceLock::new(),
+        })
+    }
+
+    /// The sheet.
+    pub fn sheet(&self) -> &Sheet {
+        &self.sheet
+    }
+
+    /// The mesh.
+    pub fn mesh(&self) -> &SheetMesh {
+        &self.mesh
+    }
+
+    /// Free transverse equations.
+    pub fn transverse_equations(&self) -> usize {
+        self.transverse_map.equations()
+    }
+
+    /// Free equations of the whole problem (transverse + both in-plane components).
+    pub fn equations(&self) -> usize {
+        self.transverse_map.equations() + 2 * self.in_plane_map.equations()
+    }
+
+    /// The transverse stiffness and mass (free dofs only).
+    pub fn transverse_system(&self) -> &System {
+        &self.transverse
+    }
+
+    /// The transverse equation map.
+    pub fn transverse_dofs(&self) -> &DofMap {
+        &self.transverse_map
+    }
+
+    fn transverse_factor(&self) -> Result<&Factor, PhysicsError> {
+        if !self.sheet.transverse_is_held() {
+            return Err(PhysicsError::Unsupported(format!(
+                "the sheet can move freely out of its plane ({}): a static solve needs a clamped edge, \
+                 two pinned/simply-supported edges, or one with tension across it",
+                self.sheet.boundary_summary()
+            )));
+        }
+        self.transverse_factor
+            .get_or_init(|| self.transverse.stiffness.factor().map_err(|e| e.to_string()))
+            .as_ref()
+            .map_err(|e| PhysicsError::Numerical(e.clone()))
+    }
+
+    fn in_plane(&self) -> Result<(&System, &Factor), PhysicsError> {
+        if !self.sheet.in_plane_is_held() {
+            return Err(PhysicsError::Unsupported(format!(
+                "the load pushes in the sheet's plane but no edge holds in-plane motion ({}): pin or clamp an edge",
+                self.sheet.boundary_summary()
+            )));
+        }
+        let (sys, f) = self.in_plane.get_or_init(|| {
+            let sys = assemble_in_plane(&self.sheet, &self.mesh, &self.in_plane_map);
+            let f = sys.stiffness.factor().map_err(|e| e.to_string());
+            (sys, f)
+        });
+        Ok((sys, f.as_ref().map_err(|e| PhysicsError::Numerical(e.clone()))?))
+    }
+
+    /// The static displacement under `load`.
+    pub fn solve(&self, load: &LoadCase) -> Result<SheetDisplacement, PhysicsError> {
+        let vectors = load.vectors(&self.mesh, self.sheet.material.areal_density());
+        let [fs, ft, fnn] = &vectors.components;
+        let mut u_n = self.transverse_map.restrict(fnn);
+        if u_n.iter().any(|&x| x != 0.0) {
+            self.transverse_factor()?.solve_in_place(&mut u_n);
+        }
+        let u_n = self.transverse_map.expand(&u_n);
+        let (u_s, u_t) = if vectors.has_in_plane() {
+            let (_, factor) = self.in_plane()?;
+            let n1 = self.in_plane_map.equations();
+            let mut rhs = self.in_plane_map.restrict(fs);
+            rhs.extend(self.in_plane_map.restrict(ft));
+            factor.solve_in_place(&mut rhs);
+            (self.in_plane_map.expand(&rhs[..n1]), self.in_plane_map.expand(&rhs[n1..]))
+        } else {
+            let z = vec![0.0; self.mesh.node_count() * DOFS_PER_NODE];
+            (z.clone(), z)
+        };
+        let d = SheetDisplacement { mesh: self.mesh, components: [u_s, u_t, u_n] };
+        if d.components.iter().flatten().any(|x| !x.is_finite()) {
+            return Err(PhysicsError::Numerical("the solution is not finite (degenerate material values?)".into()));
+        }
+        Ok(d)
+    }
+}
+
+impl SheetDisplacement {
+    /// A displacement from Hermite nodal values (4 per node) of u_s, u_t, u_n.
+    pub fn from_components(mesh: SheetMesh, components: [Vec<f64>; 3]) -> Self {
+        Self { mesh, components }
+    }
+
+    /// The mesh.
+    pub fn mesh(&self) -> &SheetMesh {
+        &self.mesh
+    }
+
+    /// Hermite nodal values of component `c` (0 = u_s, 1 = u_t, 2 = u_n).
+    pub fn component(&self, c: usize) -> &[f64] {
+        &self.components[c]
+    }
+
+    /// (u_s, u_t, u_n) at (s, t).
+    pub fn sample(&self, s: f64, t: f64) -> [f64; 3] {
+        std::array::from_fn(|c| self.mesh.evaluate(&self.components[c], s, t).value)
+    }
+
+    /// Component `c` with derivatives at (s, t).
+    pub fn field_point(&self, c: usize, s: f64, t: f64) -> FieldPoint {
+        self.mesh.evaluate(&self.components[c], s, t)
+    }
+
+    /// Sampled on a regular grid of `nodes` = (nx, ny) nodes (DESIGN §8 CSV layout).
+    pub fn to_field(&self, nodes: [usize; 2]) -> Result<DisplacementField, PhysicsError> {
+        let [w, h] = self.mesh.size;
+        let (nx, ny) = (nodes[0].max(2), nodes[1].max(2));
+        DisplacementField::from_fn(nx, ny, w, h, |s, t| self.sample(s, t)).map_err(PhysicsError::Scene)
+    }
+
+    /// Sampled at the mesh nodes (exact nodal values).
+    pub fn to_node_field(&self) -> Result<DisplacementField, PhysicsError> {
+        self.to_field(self.mesh.nodes())
+    }
+
+    /// Largest |u_n| and where: the best node, refined by sampling the cubic field in the
+    /// elements around it and at `extra` candidate points (e.g. where loads act).
+    pub fn max_abs_normal(&self, extra: &[[f64; 2]]) -> (f64, [f64; 2]) {
+        let [ni, nj] = self.mesh.nodes();
+        let un = &self.components[2];
+        let mut best = (0.0f64, [0.0, 0.0]);
+        for j in 0..nj {
+            for i in 0..ni {
+                let v = un[self.mesh.node(i, j) * DOFS_PER_NODE].abs();
+                if v > best.0 {
+                    best = (v, self.mesh.node_position(i, j));
+                }
+            }
+        }
+        let h = self.mesh.spacing();
+        let mut candidates: Vec<[f64; 2]> = extra.to_vec();
+        let c = best.1;
+        let steps = 16;
+        for b in -steps..=steps {
+            for a in -steps..=steps {
+                candidates.push([c[0] + a as f64 * h[0] / steps as f64, c[1] + b as f64 * h[1] / steps as f64]);
+            }
+        }
+        for p in candidates {
+            if !(0.0..=self.mesh.size[0]).contains(&p[0]) || !(0.0..=self.mesh.size[1]).contains(&p[1]) {
+                continue;
+            }
+            let v = self.mesh.evaluate(un, p[0], p[1]).value.abs();
+            if v > best.0 {
+                best = (v, p);
+            }
+        }
+        best
+    }
+}

@@ -1,0 +1,158 @@
+//! The gallery-breeze wind model behind `physics simulate --wind low|medium|high`.
+//!
+//! Pressure on the sheet, along +n:
+//!   p(s, t, τ) = ½ ρ_air C_d U(τ)² · (1 + a cos(k s − k U₀ τ)),
+//! a dynamic pressure from the gusting speed U(τ) = U₀ (1 + I g(τ)) (clipped at 0), with
+//! a travelling spatial modulation of one wavelength across the sheet (frozen turbulence
+//! convected at the mean speed, Taylor's hypothesis) so the fabric flutters rather than
+//! only swings. g(τ) is a unit-variance sum of 24 cosines, log-spaced from 0.03 to 3 Hz,
+//! with amplitudes from the von Kármán longitudinal spectrum
+//! S(f) ∝ 1 / (1 + 70.8 (f L / U₀)²)^{5/6} (length scale L = 1 m, indoors) and phases
+//! from the seed, so a run is reproducible.
+//!
+//! Levels are indoor breezes at which linear theory holds for a hanging textile
+//! (ρ_air = 1.2 kg/m³, C_d = 1.2 for a plate normal to the flow, a = 0.5):
+//! low U₀ = 0.3 m/s, I = 0.2; medium U₀ = 0.6 m/s, I = 0.3; high U₀ = 1.0 m/s, I = 0.4.
+
+use rand::{Rng, SeedableRng};
+
+use super::mesh::gauss4;
+use super::modes::ModalBasis;
+
+/// Air density, kg/m³.
+pub const AIR_DENSITY: f64 = 1.2;
+/// Drag (pressure) coefficient of a flat plate normal to the flow.
+pub const DRAG_COEFFICIENT: f64 = 1.2;
+/// Relative amplitude of the travelling modulation.
+pub const MODULATION: f64 = 0.5;
+/// Turbulence length scale, metres.
+pub const LENGTH_SCALE_M: f64 = 1.0;
+/// Number of gust components.
+const COMPONENTS: usize = 24;
+
+/// How hard the wind blows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WindLevel {
+    /// A draught: 0.3 m/s, 20 % turbulence.
+    Low,
+    /// A breeze: 0.6 m/s, 30 % turbulence.
+    Medium,
+    /// A gusty breeze: 1.0 m/s, 40 % turbulence.
+    High,
+}
+
+impl WindLevel {
+    /// Mean speed U₀ (m/s) and turbulence intensity I.
+    pub fn speed_and_intensity(self) -> (f64, f64) {
+        match self {
+            WindLevel::Low => (0.3, 0.2),
+            WindLevel::Medium => (0.6, 0.3),
+            WindLevel::High => (1.0, 0.4),
+        }
+    }
+
+    /// Parses `low`, `medium` or `high`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "low" => Some(WindLevel::Low),
+            "medium" => Some(WindLevel::Medium),
+            "high" => Some(WindLevel::High),
+            _ => None,
+        }
+    }
+}
+
+/// A deterministic gust history for one sheet.
+#[derive(Debug, Clone)]
+pub struct Wind {
+    mean: f64,
+    intensity: f64,
+    wavenumber: f64,
+    /// (frequency Hz, amplitude, phase)
+    components: Vec<(f64, f64, f64)>,
+}
+
+impl Wind {
+    /// The wind of `level` over a sheet `width` metres wide, gusts drawn from `seed`.
+    pub fn new(level: WindLevel, width: f64, seed: u64) -> Self {
+        let (mean, intensity) = level.speed_and_intensity();
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed ^ 0x77696e64);
+        let (f_lo, f_hi) = (0.03f64, 3.0f64);
+        let ratio = (f_hi / f_lo).powf(1.0 / (COMPONENTS as f64 - 1.0));
+        let mut comps = Vec::with_capacity(COMPONENTS);
+        let mut var = 0.0;
+        for i in 0..COMPONENTS {
+            let f = f_lo * ratio.powi(i as i32);
+            let df = f * (ratio.sqrt() - 1.0 / ratio.sqrt());
+            let x = f * LENGTH_SCALE_M / mean;
+            let s = 1.0 / (1.0 + 70.8 * x * x).powf(5.0 / 6.0);
+            let amp = (2.0 * s * df).sqrt();
+            var += 0.5 * amp * amp;
+            comps.push((f, amp, rng.gen_range(0.0..std::f64::consts::TAU)));
+        }
+        let norm = var.sqrt().max(f64::MIN_POSITIVE);
+        for c in &mut comps {
+            c.1 /= norm;
+        }
+        let width = if width.is_finite() && width > 0.0 { width } else { 1.0 };
+        Self { mean, intensity, wavenumber: std::f64::consts::TAU / width, components: comps }
+    }
+
+    /// Gusting speed U(τ), m/s (≥ 0).
+    pub fn speed(&self, time_s: f64) -> f64 {
+        let g: f64 = self.components.iter().map(|(f, a, ph)| a * (std::f64::consts::TAU * f * time_s + ph).cos()).sum();
+        (self.mean * (1.0 + self.intensity * g)).max(0.0)
+    }
+
+    /// Coefficients (c₀, c_cos, c_sin) of the pressure p = c₀ + c_cos cos(ks) + c_sin sin(ks) at τ, Pa.
+    pub fn pressure_coefficients(&self, time_s: f64) -> [f64; 3] {
+        let u = self.speed(time_s);
+        let q = 0.5 * AIR_DENSITY * DRAG_COEFFICIENT * u * u;
+        let ph = self.wavenumber * self.mean * time_s;
+        [q, q * MODULATION * ph.cos(), q * MODULATION * ph.sin()]
+    }
+
+    /// Pressure at (s, τ), Pa.
+    pub fn pressure(&self, s: f64, time_s: f64) -> f64 {
+        let c = self.pressure_coefficients(time_s);
+        let ks = self.wavenumber * s;
+        c[0] + c[1] * ks.cos() + c[2] * ks.sin()
+    }
+
+    /// Per mode, the projections ∫ φ_k ψ_j of the three spatial patterns ψ = (1, cos ks, sin ks).
+    pub fn modal_patterns(&self, basis: &ModalBasis) -> Vec<[f64; 3]> {
+        let mesh = basis.mesh();
+        let h = mesh.spacing();
+        let (x, w) = gauss4();
+        let mut out = vec![[0.0; 3]; basis.len()];
+        for ej in 0..mesh.cells[1] {
+            for ei in 0..mesh.cells[0] {
+                for gy in 0..4 {
+                    for gx in 0..4 {
+                        let s = (ei as f64 + x[gx]) * h[0];
+                        let t = (ej as f64 + x[gy]) * h[1];
+                        let wa = w[gx] * w[gy] * h[0] * h[1];
+                        let ks = self.wavenumber * s;
+                        let psi = [1.0, ks.cos(), ks.sin()];
+                        for (k, o) in out.iter_mut().enumerate() {
+                            let phi = basis.shape_at(k, s, t);
+                            for j in 0..3 {
+                                o[j] += wa * phi * psi[j];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Modal forces of the wind at `time_s` from precomputed `patterns` (see
+/// [`Wind::modal_patterns`]), added to `out`.
+pub fn add_wind_forces(wind: &Wind, patterns: &[[f64; 3]], time_s: f64, out: &mut [f64]) {
+    let c = wind.pressure_coefficients(time_s);
+    for (o, p) in out.iter_mut().zip(patterns) {
+        *o += c[0] * p[0] + c[1] * p[1] + c[2] * p[2];
+    }
+}
