@@ -26,10 +26,16 @@ pub fn parse_background(s: &str) -> Result<[f32; 3]> {
     }
 }
 
-/// Prints one JSON document on its own line.
+/// Prints one JSON document on its own line. A closed pipe (`selvedge ... | head`) is
+/// not an error: the reader has what it wanted.
 pub fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
-    println!("{}", serde_json::to_string(value)?);
-    Ok(())
+    use std::io::Write;
+    let text = serde_json::to_string(value)?;
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => Ok(r?),
+    }
 }
 
 #[cfg(test)]

@@ -12,6 +12,11 @@ use super::mesh::{gauss4, hermite_1d, local_basis, SheetMesh, DOFS_PER_NODE};
 use super::sheet::{in_plane_fix, transverse_fix, Edge, EdgeFix, Sheet};
 use super::sparse::{SparseSym, TripletBuilder};
 
+use std::collections::HashMap;
+
+/// A 16 × 16 element matrix.
+type Mat16 = [[f64; 16]; 16];
+
 /// Maps the dofs of one Hermite field to equation numbers, fixed dofs removed.
 #[derive(Debug, Clone)]
 pub struct DofMap {
@@ -131,8 +136,7 @@ struct ElementPoint {
     at: [f64; 2],
 }
 
-fn element_points(mesh: &SheetMesh) -> Vec<ElementPoint> {
-    let h = mesh.spacing();
+fn element_points(h: [f64; 2]) -> Vec<ElementPoint> {
     let (bx, by) = (GaussBasis::new(h[0]), GaussBasis::new(h[1]));
     let mut pts = Vec::with_capacity(16);
     for gy in 0..4 {
@@ -177,32 +181,35 @@ pub fn assemble_transverse(sheet: &Sheet, mesh: &SheetMesh, map: &DofMap) -> Sys
     let d = sheet.material.bending_rigidity();
     let nu = sheet.material.poisson_ratio();
     let rho = sheet.material.areal_density();
-    let pts = element_points(mesh);
-    let h = mesh.spacing();
     let n = map.equations();
     let (mut kt, mut mt) = (TripletBuilder::new(n), TripletBuilder::new(n));
     let mut ke = [[0.0f64; 16]; 16];
-    let mut me = [[0.0f64; 16]; 16];
-    // Bending and mass matrices are the same for every element of a regular mesh.
-    let mut kb = [[0.0f64; 16]; 16];
-    for p in &pts {
-        for i in 0..16 {
-            for j in 0..16 {
-                kb[i][j] += p.weight
-                    * d
-                    * (p.nss[i] * p.nss[j]
-                        + p.ntt[i] * p.ntt[j]
-                        + nu * (p.nss[i] * p.ntt[j] + p.ntt[i] * p.nss[j])
-                        + 2.0 * (1.0 - nu) * p.nst[i] * p.nst[j]);
-                me[i][j] += p.weight * rho * p.n[i] * p.n[j];
-            }
-        }
-    }
+    // Bending and mass matrices depend only on the element's size: computed once per size.
+    let mut cache: HashMap<(u64, u64), (Vec<ElementPoint>, Box<Mat16>, Box<Mat16>)> = HashMap::new();
     for ej in 0..mesh.cells[1] {
         for ei in 0..mesh.cells[0] {
-            ke.clone_from(&kb);
-            let origin = [ei as f64 * h[0], ej as f64 * h[1]];
-            for p in &pts {
+            let (origin, h) = mesh.element(ei, ej);
+            let (pts, kb, me) = cache.entry((h[0].to_bits(), h[1].to_bits())).or_insert_with(|| {
+                let pts = element_points(h);
+                let mut kb = Box::new([[0.0f64; 16]; 16]);
+                let mut me = Box::new([[0.0f64; 16]; 16]);
+                for p in &pts {
+                    for i in 0..16 {
+                        for j in 0..16 {
+                            kb[i][j] += p.weight
+                                * d
+                                * (p.nss[i] * p.nss[j]
+                                    + p.ntt[i] * p.ntt[j]
+                                    + nu * (p.nss[i] * p.ntt[j] + p.ntt[i] * p.nss[j])
+                                    + 2.0 * (1.0 - nu) * p.nst[i] * p.nst[j]);
+                            me[i][j] += p.weight * rho * p.n[i] * p.n[j];
+                        }
+                    }
+                }
+                (pts, kb, me)
+            });
+            ke.clone_from(kb);
+            for p in pts.iter() {
                 let [nss, ntt, nst] = sheet.prestress.at(origin[0] + p.at[0], origin[1] + p.at[1]);
                 if nss == 0.0 && ntt == 0.0 && nst == 0.0 {
                     continue;
@@ -216,7 +223,7 @@ pub fn assemble_transverse(sheet: &Sheet, mesh: &SheetMesh, map: &DofMap) -> Sys
                     }
                 }
             }
-            scatter(mesh, map, ei, ej, &ke, &me, &mut kt, &mut mt);
+            scatter(mesh, map, ei, ej, &ke, me, &mut kt, &mut mt);
         }
     }
     System { stiffness: kt.build(), mass: mt.build() }
@@ -261,25 +268,30 @@ pub fn assemble_in_plane(sheet: &Sheet, mesh: &SheetMesh, map: &DofMap) -> Syste
     let nu = sheet.material.poisson_ratio();
     let rho = sheet.material.areal_density();
     let g = 0.5 * (1.0 - nu);
-    let pts = element_points(mesh);
     let n1 = map.equations();
     let (mut kt, mut mt) = (TripletBuilder::new(2 * n1), TripletBuilder::new(2 * n1));
-    let mut ke = [[[[0.0f64; 16]; 16]; 2]; 2];
-    let mut me = [[0.0f64; 16]; 16];
-    for p in &pts {
-        for i in 0..16 {
-            for j in 0..16 {
-                let w = p.weight * a;
-                ke[0][0][i][j] += w * (p.ns[i] * p.ns[j] + g * p.nt[i] * p.nt[j]);
-                ke[1][1][i][j] += w * (p.nt[i] * p.nt[j] + g * p.ns[i] * p.ns[j]);
-                ke[0][1][i][j] += w * (nu * p.ns[i] * p.nt[j] + g * p.nt[i] * p.ns[j]);
-                ke[1][0][i][j] += w * (nu * p.nt[i] * p.ns[j] + g * p.ns[i] * p.nt[j]);
-                me[i][j] += p.weight * rho * p.n[i] * p.n[j];
-            }
-        }
-    }
+    type Membrane = (Box<[[Mat16; 2]; 2]>, Box<Mat16>);
+    let mut cache: HashMap<(u64, u64), Membrane> = HashMap::new();
     for ej in 0..mesh.cells[1] {
         for ei in 0..mesh.cells[0] {
+            let (_, h) = mesh.element(ei, ej);
+            let (ke, me) = cache.entry((h[0].to_bits(), h[1].to_bits())).or_insert_with(|| {
+                let mut ke = Box::new([[[[0.0f64; 16]; 16]; 2]; 2]);
+                let mut me = Box::new([[0.0f64; 16]; 16]);
+                for p in &element_points(h) {
+                    for i in 0..16 {
+                        for j in 0..16 {
+                            let w = p.weight * a;
+                            ke[0][0][i][j] += w * (p.ns[i] * p.ns[j] + g * p.nt[i] * p.nt[j]);
+                            ke[1][1][i][j] += w * (p.nt[i] * p.nt[j] + g * p.ns[i] * p.ns[j]);
+                            ke[0][1][i][j] += w * (nu * p.ns[i] * p.nt[j] + g * p.nt[i] * p.ns[j]);
+                            ke[1][0][i][j] += w * (nu * p.nt[i] * p.ns[j] + g * p.ns[i] * p.nt[j]);
+                            me[i][j] += p.weight * rho * p.n[i] * p.n[j];
+                        }
+                    }
+                }
+                (ke, me)
+            });
             let eqs: [Option<usize>; 16] = std::array::from_fn(|k| map.equation(mesh.element_dof(ei, ej, k)));
             for ci in 0..2 {
                 for i in 0..16 {

@@ -80,13 +80,13 @@ impl LoadCase {
             [rho * self.gravity_change[0], rho * self.gravity_change[1], rho * self.gravity_change[2] + self.pressure];
         if body.iter().any(|&b| b != 0.0 && b.is_finite()) {
             let (x, w) = gauss4();
-            let h = mesh.spacing();
             for ej in 0..mesh.cells[1] {
                 for ei in 0..mesh.cells[0] {
+                    let (o, h) = mesh.element(ei, ej);
                     for gy in 0..4 {
                         for gx in 0..4 {
-                            let s = (ei as f64 + x[gx]) * h[0];
-                            let t = (ej as f64 + x[gy]) * h[1];
+                            let s = o[0] + x[gx] * h[0];
+                            let t = o[1] + x[gy] * h[1];
                             let wa = w[gx] * w[gy] * h[0] * h[1];
                             let sh = mesh.shape(s, t);
                             for k in 0..16 {
@@ -112,7 +112,8 @@ pub fn contact_points(p: &PointLoad, mesh: &SheetMesh) -> Vec<([f64; 2], f64)> {
     if r == 0.0 {
         return vec![(p.at, 1.0)];
     }
-    let h = mesh.spacing();
+    let (ei, ej, _, _) = mesh.locate(p.at[0], p.at[1]);
+    let (_, h) = mesh.element(ei, ej);
     let rings = ((2.0 * r / h[0].min(h[1])).ceil() as usize).clamp(1, 64);
     let (x, w) = gauss4();
     let angles = 16;

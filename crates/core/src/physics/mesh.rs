@@ -11,13 +11,16 @@
 /// Values per node of a Hermite field: f, f_s, f_t, f_st.
 pub const DOFS_PER_NODE: usize = 4;
 
-/// A regular grid of `cells[0]` × `cells[1]` rectangles over the sheet.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A tensor-product grid of `cells[0]` × `cells[1]` rectangles over the sheet: uniform,
+/// or graded towards points where concentrated loads act.
+#[derive(Debug, Clone, PartialEq)]
 pub struct SheetMesh {
     /// Rectangles along s and t.
     pub cells: [usize; 2],
     /// Sheet extent (W, H), metres.
     pub size: [f64; 2],
+    /// Grid-line coordinates along s and t, ascending, from 0 to the extent.
+    lines: [Vec<f64>; 2],
 }
 
 /// Value and derivatives of a Hermite field at one point.
@@ -54,9 +57,72 @@ pub fn local_basis(k: usize) -> (usize, usize) {
 }
 
 impl SheetMesh {
-    /// A mesh of `cells` rectangles over a `size` sheet.
+    /// A uniform mesh of `cells` rectangles over a `size` sheet.
     pub fn new(cells: [usize; 2], size: [f64; 2]) -> Self {
-        Self { cells: [cells[0].max(1), cells[1].max(1)], size }
+        let cells = [cells[0].max(1), cells[1].max(1)];
+        let lines = std::array::from_fn(|a| (0..=cells[a]).map(|i| size[a] * i as f64 / cells[a] as f64).collect());
+        Self { cells, size, lines }
+    }
+
+    /// `base` refined towards each of `focus` (material points): around a focus the
+    /// cells shrink geometrically (ratio 1.5) down to `h_min` at the point, which becomes
+    /// a grid line. Resolves the steep dent under a point force in a tensioned sheet,
+    /// whose width is the bending length √(D/N), without refining the whole sheet.
+    pub fn graded(base: &SheetMesh, focus: &[[f64; 2]], h_min: f64) -> Self {
+        let mut lines = base.lines.clone();
+        for a in 0..2 {
+            let h = base.size[a] / base.cells[a] as f64;
+            let hm = h_min.clamp(h / 256.0, h);
+            for p in focus {
+                let c = p[a];
+                if !(c.is_finite() && (0.0..=base.size[a]).contains(&c)) {
+                    continue;
+                }
+                // Drop uniform lines within one cell, then grade outward from the point.
+                lines[a].retain(|&x| (x - c).abs() >= h || x == 0.0 || x == base.size[a]);
+                let mut offsets = vec![0.0];
+                let (mut d, mut step) = (0.0, hm);
+                while d + step < h {
+                    d += step;
+                    offsets.push(d);
+                    step *= 1.5;
+                }
+                for o in offsets {
+                    for x in [c - o, c + o] {
+                        if x > 0.0 && x < base.size[a] {
+                            lines[a].push(x);
+                        }
+                    }
+                }
+            }
+            lines[a].sort_by(f64::total_cmp);
+            let tol = 1e-3 * hm;
+            lines[a].dedup_by(|x, y| (*x - *y).abs() < tol);
+            if let Some(last) = lines[a].last_mut() {
+                *last = base.size[a];
+            }
+        }
+        Self { cells: [lines[0].len() - 1, lines[1].len() - 1], size: base.size, lines }
+    }
+
+    /// Grid-line coordinates along axis `a` (0 = s, 1 = t).
+    pub fn lines(&self, a: usize) -> &[f64] {
+        &self.lines[a]
+    }
+
+    /// Whether every cell has the same size.
+    pub fn is_uniform(&self) -> bool {
+        (0..2).all(|a| {
+            let h = self.size[a] / self.cells[a] as f64;
+            self.lines[a].iter().enumerate().all(|(i, &x)| (x - i as f64 * h).abs() < 1e-9 * self.size[a])
+        })
+    }
+
+    /// Lower corner and size of element (ei, ej).
+    pub fn element(&self, ei: usize, ej: usize) -> ([f64; 2], [f64; 2]) {
+        let (s0, s1) = (self.lines[0][ei], self.lines[0][ei + 1]);
+        let (t0, t1) = (self.lines[1][ej], self.lines[1][ej + 1]);
+        ([s0, t0], [s1 - s0, t1 - t0])
     }
 
     /// A mesh with `n` rectangles along the sheet's longer side and square-ish cells.
@@ -67,7 +133,7 @@ impl SheetMesh {
         Self::new([c(size[0]), c(size[1])], size)
     }
 
-    /// Cell size (h_s, h_t).
+    /// Mean cell size (h_s, h_t) (the cell size of a uniform mesh).
     pub fn spacing(&self) -> [f64; 2] {
         [self.size[0] / self.cells[0] as f64, self.size[1] / self.cells[1] as f64]
     }
@@ -90,8 +156,7 @@ impl SheetMesh {
 
     /// Material coordinates of node (i, j).
     pub fn node_position(&self, i: usize, j: usize) -> [f64; 2] {
-        let h = self.spacing();
-        [i as f64 * h[0], j as f64 * h[1]]
+        [self.lines[0][i], self.lines[1][j]]
     }
 
     /// Global dof (node-major, [`DOFS_PER_NODE`] per node) of local dof `k` of element (ei, ej).
@@ -104,15 +169,15 @@ impl SheetMesh {
     /// The element containing (s, t) (clamped to the sheet) and the local coordinates
     /// (ξ, η) ∈ [0, 1]² in it.
     pub fn locate(&self, s: f64, t: f64) -> (usize, usize, f64, f64) {
-        let h = self.spacing();
-        let loc = |x: f64, h: f64, n: usize| {
+        let loc = |x: f64, lines: &[f64]| {
+            let n = lines.len() - 1;
             let x = if x.is_finite() { x } else { 0.0 };
-            let f = (x / h).clamp(0.0, n as f64);
-            let e = (f.floor() as usize).min(n - 1);
-            (e, (f - e as f64).clamp(0.0, 1.0))
+            let e = lines.partition_point(|&l| l <= x).saturating_sub(1).min(n - 1);
+            let (a, b) = (lines[e], lines[e + 1]);
+            (e, ((x - a) / (b - a)).clamp(0.0, 1.0))
         };
-        let (ei, xi) = loc(s, h[0], self.cells[0]);
-        let (ej, eta) = loc(t, h[1], self.cells[1]);
+        let (ei, xi) = loc(s, &self.lines[0]);
+        let (ej, eta) = loc(t, &self.lines[1]);
         (ei, ej, xi, eta)
     }
 
@@ -120,7 +185,7 @@ impl SheetMesh {
     /// global dofs: `(dofs, value, d/ds, d/dt, d²/ds², d²/dt², d²/dsdt)`.
     pub fn shape(&self, s: f64, t: f64) -> ShapeAt {
         let (ei, ej, xi, eta) = self.locate(s, t);
-        let h = self.spacing();
+        let (_, h) = self.element(ei, ej);
         let bx = hermite_1d(xi, h[0]);
         let by = hermite_1d(eta, h[1]);
         let mut out = ShapeAt::default();
@@ -232,6 +297,25 @@ mod tests {
         for p in 0..=7 {
             let q: f64 = (0..4).map(|i| w[i] * x[i].powi(p)).sum();
             assert!((q - 1.0 / (p as f64 + 1.0)).abs() < 1e-14, "degree {p}: {q}");
+        }
+    }
+
+    #[test]
+    fn graded_mesh_refines_around_the_focus_and_keeps_exactness() {
+        let base = SheetMesh::new([8, 8], [1.0, 1.0]);
+        let m = SheetMesh::graded(&base, &[[0.43, 0.5]], 0.002);
+        assert!(m.lines(0).contains(&0.43) && m.lines(1).contains(&0.5));
+        assert!(m.cells[0] > 8 && !m.is_uniform() && base.is_uniform());
+        let (_, h) = m.element(m.locate(0.4305, 0.5).0, 0);
+        assert!((h[0] - 0.002).abs() < 1e-9, "{h:?}");
+        for w in m.lines(0).windows(2) {
+            assert!(w[1] > w[0] && w[1] - w[0] <= 0.125 + 1e-12);
+        }
+        // A cubic is still reproduced exactly on the graded grid.
+        let f = |s: f64, t: f64| [s * s * s - t * t, 3.0 * s * s, -2.0 * t, 0.0];
+        let d = interpolate(&m, f);
+        for &(s, t) in &[(0.431, 0.77), (0.2, 0.45)] {
+            assert!((m.evaluate(&d, s, t).value - f(s, t)[0]).abs() < 1e-12);
         }
     }
 

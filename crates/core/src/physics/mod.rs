@@ -32,7 +32,7 @@ pub use material::Material;
 pub use mesh::SheetMesh;
 pub use modes::ModalBasis;
 pub use sheet::{Prestress, Sheet};
-pub use solver::{SheetDisplacement, SheetSolver, DEFAULT_MESH};
+pub use solver::{mesh_for_load, SheetDisplacement, SheetSolver, DEFAULT_MESH};
 pub use wind::{Wind, WindLevel};
 
 use selvedge_types::scene::SceneError;

@@ -47,7 +47,7 @@ impl ModalBasis {
         let (eigenvalues, vectors) = lowest_eigenpairs(&sys.stiffness, &sys.mass, count, -0.01 * reference)?;
         let map = solver.transverse_dofs();
         let shapes: Vec<Vec<f64>> = vectors.iter().map(|v| map.expand(v)).collect();
-        let mesh = *solver.mesh();
+        let mesh = solver.mesh().clone();
         let kk = shapes.len();
         let mut node_values = vec![0.0; mesh.node_count() * kk];
         for (k, s) in shapes.iter().enumerate() {

@@ -15,6 +15,40 @@ use super::{PhysicsError, Sheet};
 /// Elements along the sheet's longer side when no mesh size is given.
 pub const DEFAULT_MESH: usize = 48;
 
+/// The mesh a static solve of `sheet` under `load` uses: `n` elements along the longer
+/// side, graded around every concentrated force down to half the bending length
+/// ℓ = √(D / N_max) (a quarter cell for a plate without prestress) or half the contact
+/// radius, whichever is smaller, so the dent under a touch is resolved.
+pub fn mesh_for_load(sheet: &Sheet, n: usize, load: &LoadCase) -> SheetMesh {
+    let base = SheetMesh::with_long_side(n, sheet.size);
+    let h = base.spacing()[0].min(base.spacing()[1]);
+    let tension = sheet.prestress.max_tension(sheet.size);
+    let bending_length =
+        if tension > 0.0 { (sheet.material.bending_rigidity() / tension).sqrt() } else { f64::INFINITY };
+    let mut focus = Vec::new();
+    let mut h_min = 0.25 * h;
+    for p in &load.points {
+        let finite = p.at.iter().chain(&p.force).all(|x| x.is_finite());
+        if !finite || p.force == [0.0; 3] {
+            continue;
+        }
+        let r = if p.radius.is_finite() { p.radius.max(0.0) } else { 0.0 };
+        if r >= h {
+            continue;
+        }
+        focus.push(p.at);
+        h_min = h_min.min(0.5 * bending_length);
+        if r > 0.0 {
+            h_min = h_min.min(0.5 * r).max(0.25 * r.min(h));
+        }
+    }
+    if focus.is_empty() {
+        base
+    } else {
+        SheetMesh::graded(&base, &focus, h_min)
+    }
+}
+
 /// Static and modal analysis of one sheet on one mesh.
 #[derive(Debug)]
 pub struct SheetSolver {
@@ -134,7 +168,7 @@ impl SheetSolver {
             let z = vec![0.0; self.mesh.node_count() * DOFS_PER_NODE];
             (z.clone(), z)
         };
-        let d = SheetDisplacement { mesh: self.mesh, components: [u_s, u_t, u_n] };
+        let d = SheetDisplacement { mesh: self.mesh.clone(), components: [u_s, u_t, u_n] };
         if d.components.iter().flatten().any(|x| !x.is_finite()) {
             return Err(PhysicsError::Numerical("the solution is not finite (degenerate material values?)".into()));
         }

@@ -122,15 +122,15 @@ impl Wind {
     /// Per mode, the projections ∫ φ_k ψ_j of the three spatial patterns ψ = (1, cos ks, sin ks).
     pub fn modal_patterns(&self, basis: &ModalBasis) -> Vec<[f64; 3]> {
         let mesh = basis.mesh();
-        let h = mesh.spacing();
         let (x, w) = gauss4();
         let mut out = vec![[0.0; 3]; basis.len()];
         for ej in 0..mesh.cells[1] {
             for ei in 0..mesh.cells[0] {
+                let (o, h) = mesh.element(ei, ej);
                 for gy in 0..4 {
                     for gx in 0..4 {
-                        let s = (ei as f64 + x[gx]) * h[0];
-                        let t = (ej as f64 + x[gy]) * h[1];
+                        let s = o[0] + x[gx] * h[0];
+                        let t = o[1] + x[gy] * h[1];
                         let wa = w[gx] * w[gy] * h[0] * h[1];
                         let ks = self.wavenumber * s;
                         let psi = [1.0, ks.cos(), ks.sin()];

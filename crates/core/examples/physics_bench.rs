@@ -1,0 +1,184 @@
+//! Physics benchmark (run by `cargo xtask bench physics`): static solve and modal
+//! precompute at several mesh sizes with their error against a fine reference, the cost
+//! of one 1 ms modal step for K = 64, and of evaluating the displacement the renderer
+//! needs per frame. Prints Markdown for docs/benchmarks.md.
+
+use selvedge_core::physics::{
+    mesh_for_load, LoadCase, ModalBasis, ModalDynamics, PointLoad, Sheet, SheetMesh, SheetSolver,
+};
+use selvedge_types::materials::MaterialLibrary;
+use selvedge_types::scene::{
+    BoundarySpec, DisplacementField, EdgeCondition, MaterialSpec, PrestressSpec, SceneSpec, SheetSpec, SCENE_FORMAT,
+};
+use selvedge_types::{Clock, MonotonicClock};
+
+fn tapestry() -> Sheet {
+    let scene = SceneSpec {
+        format: SCENE_FORMAT.into(),
+        sheet: SheetSpec {
+            width_m: 1.0,
+            height_m: 1.4,
+            origin_m: [-0.5, -0.7, 0.0],
+            s_axis: [1.0, 0.0, 0.0],
+            t_axis: [0.0, 1.0, 0.0],
+            band_m: 0.02,
+            rest_offset: None,
+        },
+        boundary: BoundarySpec { t_max: EdgeCondition::Pinned, ..Default::default() },
+        material: MaterialSpec { preset: Some("wool".into()), ..Default::default() },
+        prestress: Some(PrestressSpec { gravity_m_s2: [0.0, -9.81, 0.0], tension_n_m: [0.0, 0.0] }),
+    };
+    let lib = MaterialLibrary::builtin().unwrap_or_else(|e| panic!("{e}"));
+    Sheet::from_scene(&scene, &lib, "tapestry").unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn press() -> LoadCase {
+    LoadCase { points: vec![PointLoad { at: [0.5, 0.7], force: [0.0, 0.0, -1.0], radius: 0.01 }], ..Default::default() }
+}
+
+fn main() {
+    let clock = MonotonicClock::new();
+    let sheet = tapestry();
+    let load = press();
+    println!(
+        "### Sheet solver (tapestry 1.0 × 1.4 m, wool, pinned top, hanging under gravity; 1 N press, 1 cm contact)\n"
+    );
+    let reference = {
+        let s = SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(192, sheet.size))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let u = s.solve(&load).unwrap_or_else(|e| panic!("{e}"));
+        (u.max_abs_normal(&[[0.5, 0.7]]).0, u)
+    };
+    println!("| mesh (elements) | unknowns | assemble + factor + solve | max \\|u_n\\| | error vs 192 mesh (peak) | relative L2 error (field) |");
+    println!("|---|---|---|---|---|---|");
+    for n in [24, 48, 96] {
+        let t0 = clock.now();
+        let s =
+            SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(n, sheet.size)).unwrap_or_else(|e| panic!("{e}"));
+        let u = s.solve(&load).unwrap_or_else(|e| panic!("{e}"));
+        let secs = clock.now().seconds_since(t0);
+        let (w, _) = u.max_abs_normal(&[[0.5, 0.7]]);
+        let (mut num, mut den) = (0.0, 0.0);
+        for j in 0..=70 {
+            for i in 0..=50 {
+                let (x, y) = (i as f64 / 50.0, j as f64 / 50.0);
+                let a = u.sample(x, y)[2];
+                let b = reference.1.sample(x, y)[2];
+                num += (a - b) * (a - b);
+                den += b * b;
+            }
+        }
+        println!(
+            "| {:?} | {} | {:.1} ms | {:.4e} m | {:.3} % | {:.3} % |",
+            s.mesh().cells,
+            s.equations(),
+            secs * 1e3,
+            w,
+            100.0 * (w - reference.0).abs() / reference.0,
+            100.0 * (num / den).sqrt()
+        );
+    }
+    println!("\nThe same with a point force (no contact area), uniform meshes against meshes graded around the force (`physics solve` default):\n");
+    println!("| mesh | unknowns | time | max \\|u_n\\| | change vs previous row |");
+    println!("|---|---|---|---|---|");
+    let point = LoadCase {
+        points: vec![PointLoad { at: [0.5, 0.7], force: [0.0, 0.0, -1.0], radius: 0.0 }],
+        ..Default::default()
+    };
+    for graded in [false, true] {
+        let mut prev = None;
+        for n in [24, 48, 96] {
+            let mesh = if graded { mesh_for_load(&sheet, n, &point) } else { SheetMesh::with_long_side(n, sheet.size) };
+            let t0 = clock.now();
+            let s = SheetSolver::new(sheet.clone(), mesh).unwrap_or_else(|e| panic!("{e}"));
+            let u = s.solve(&point).unwrap_or_else(|e| panic!("{e}"));
+            let secs = clock.now().seconds_since(t0);
+            let (w, _) = u.max_abs_normal(&[[0.5, 0.7]]);
+            let change = prev.map_or("—".to_string(), |p: f64| format!("{:.3} %", 100.0 * (w - p).abs() / w));
+            let kind = if graded { "graded" } else { "uniform" };
+            println!(
+                "| {kind} {n} → {:?} | {} | {:.1} ms | {:.5e} m | {change} |",
+                s.mesh().cells,
+                s.equations(),
+                secs * 1e3,
+                w
+            );
+            prev = Some(w);
+        }
+    }
+    println!("\n### Modal precompute (K = 64 lowest modes, shift-invert Lanczos)\n");
+    println!("| mesh | transverse unknowns | time | f₁ | f₆₄ |");
+    println!("|---|---|---|---|---|");
+    let mut kept = None;
+    for n in [24, 48] {
+        let s =
+            SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(n, sheet.size)).unwrap_or_else(|e| panic!("{e}"));
+        let t0 = clock.now();
+        let b = ModalBasis::compute(&s, 64).unwrap_or_else(|e| panic!("{e}"));
+        let secs = clock.now().seconds_since(t0);
+        let f = b.frequencies_hz();
+        println!(
+            "| {:?} | {} | {:.2} s | {:.4} Hz | {:.4} Hz |",
+            s.mesh().cells,
+            s.transverse_equations(),
+            secs,
+            f[0],
+            f[63]
+        );
+        kept = Some((s, b));
+    }
+    let Some((solver, basis)) = kept else { return };
+    println!("\n### Real-time costs (mesh {:?}, K = {})\n", solver.mesh().cells, basis.len());
+    let mut d = ModalDynamics::new(&basis, 1e-3).unwrap_or_else(|e| panic!("{e}"));
+    let mut f = vec![0.0; basis.len()];
+    basis.modal_forces(&load, &mut f);
+    let steps = 2_000_000;
+    let t0 = clock.now();
+    for _ in 0..steps {
+        d.step(std::hint::black_box(&f));
+    }
+    let step_us = clock.now().seconds_since(t0) / steps as f64 * 1e6;
+    let [ni, nj] = basis.mesh().nodes();
+    let mut field = DisplacementField::zeros(ni, nj, sheet.size[0], sheet.size[1]).unwrap_or_else(|e| panic!("{e}"));
+    let reps = 2000;
+    let t0 = clock.now();
+    for _ in 0..reps {
+        d.displacement_into(&basis, &mut field).unwrap_or_else(|e| panic!("{e}"));
+        std::hint::black_box(&field);
+    }
+    let eval_ms = clock.now().seconds_since(t0) / reps as f64 * 1e3;
+    let reps_f = 2000;
+    let t0 = clock.now();
+    for _ in 0..reps_f {
+        basis.modal_forces(std::hint::black_box(&load), &mut f);
+    }
+    let force_ms = clock.now().seconds_since(t0) / reps_f as f64 * 1e3;
+    // Modal truncation: static answer of the kept modes against the full static solve.
+    let u = solver.solve(&load).unwrap_or_else(|e| panic!("{e}"));
+    let omega = basis.angular_frequencies();
+    let modal_at = |s: f64, t: f64| -> f64 {
+        (0..basis.len()).map(|k| f[k] / (omega[k] * omega[k]) * basis.shape_at(k, s, t)).sum()
+    };
+    let (mut num, mut den) = (0.0, 0.0);
+    for j in 0..=70 {
+        for i in 0..=50 {
+            let (x, y) = (i as f64 / 50.0, j as f64 / 50.0);
+            let a = modal_at(x, y);
+            let b = u.sample(x, y)[2];
+            num += (a - b) * (a - b);
+            den += b * b;
+        }
+    }
+    println!("| quantity | cost | target |");
+    println!("|---|---|---|");
+    println!("| modal step (K = {}, one 1 ms step) | {:.3} µs | ≤ 20 µs |", basis.len(), step_us);
+    println!("| displacement field for the renderer ({ni}×{nj} nodes) | {:.3} ms | ≤ 0.5 ms |", eval_ms);
+    println!("| modal forces of one touch (full load vector, K = {}) | {:.3} ms | — |", basis.len(), force_ms);
+    println!(
+        "\nModal truncation (K = {}): static response of the kept modes vs the full static solve under the press: \
+         relative L2 error {:.2} %, at the press {:.2} %.",
+        basis.len(),
+        100.0 * (num / den).sqrt(),
+        100.0 * (modal_at(0.5, 0.7) - u.sample(0.5, 0.7)[2]).abs() / u.sample(0.5, 0.7)[2].abs()
+    );
+}
