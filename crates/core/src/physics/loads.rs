@@ -6,7 +6,10 @@ use selvedge_types::load::LoadSpec;
 
 use super::mesh::{gauss4, SheetMesh, DOFS_PER_NODE};
 
-/// A force at a point of the sheet, optionally spread uniformly over a contact disc.
+/// A force at a point of the sheet, optionally spread over a contact disc with the smooth
+/// pressure profile of a fingertip pad, p(ρ) = 4F / (π r²) · (1 − ρ²/r²)³ (see
+/// [`contact_pressure`]): it peaks at the centre and falls to zero at the rim with two
+/// continuous derivatives, so the load has no edge that no smooth field could follow.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PointLoad {
     /// Material coordinates (s, t), metres.
@@ -105,8 +108,19 @@ impl LoadCase {
     }
 }
 
+/// The contact pressure per unit force at distance `rho` from the centre of a contact of
+/// radius `r` (integrates to 1 over the disc).
+pub fn contact_pressure(rho: f64, r: f64) -> f64 {
+    if !(r > 0.0) || rho >= r {
+        return 0.0;
+    }
+    let x = 1.0 - (rho * rho) / (r * r);
+    4.0 / (std::f64::consts::PI * r * r) * x * x * x
+}
+
 /// Quadrature points and weights (summing to 1) of a load's contact disc: the point
-/// itself for radius 0, else a polar Gauss rule fine enough for the mesh.
+/// itself for radius 0, else a polar Gauss rule, fine enough for the mesh, weighted by
+/// the contact profile.
 pub fn contact_points(p: &PointLoad, mesh: &SheetMesh) -> Vec<([f64; 2], f64)> {
     let r = if p.radius.is_finite() { p.radius.max(0.0) } else { 0.0 };
     if r == 0.0 {
@@ -118,7 +132,6 @@ pub fn contact_points(p: &PointLoad, mesh: &SheetMesh) -> Vec<([f64; 2], f64)> {
     let (x, w) = gauss4();
     let angles = 16;
     let mut out = Vec::with_capacity(rings * 4 * angles);
-    let area = std::f64::consts::PI * r * r;
     for ring in 0..rings {
         for g in 0..4 {
             let rho = r * (ring as f64 + x[g]) / rings as f64;
@@ -126,7 +139,7 @@ pub fn contact_points(p: &PointLoad, mesh: &SheetMesh) -> Vec<([f64; 2], f64)> {
             for a in 0..angles {
                 let th = std::f64::consts::TAU * (a as f64 + 0.5) / angles as f64;
                 let wt = std::f64::consts::TAU / angles as f64;
-                out.push(([p.at[0] + rho * th.cos(), p.at[1] + rho * th.sin()], wr * wt / area));
+                out.push(([p.at[0] + rho * th.cos(), p.at[1] + rho * th.sin()], wr * wt * contact_pressure(rho, r)));
             }
         }
     }

@@ -18,6 +18,7 @@ pub mod loads;
 pub mod material;
 pub mod mesh;
 pub mod modes;
+pub mod network;
 pub mod sheet;
 pub mod solver;
 pub mod sparse;
