@@ -3,6 +3,7 @@
 //! of one 1 ms modal step for K = 64, and of evaluating the displacement the renderer
 //! needs per frame. Prints Markdown for docs/benchmarks.md.
 
+use selvedge_core::physics::network::{relative_l2, NetworkConfig, NetworkTrainer, Tape};
 use selvedge_core::physics::{
     mesh_for_load, LoadCase, ModalBasis, ModalDynamics, PointLoad, Sheet, SheetMesh, SheetSolver,
 };
@@ -180,5 +181,58 @@ fn main() {
         basis.len(),
         100.0 * (num / den).sqrt(),
         100.0 * (modal_at(0.5, 0.7) - u.sample(0.5, 0.7)[2]).abs() / u.sample(0.5, 0.7)[2].abs()
+    );
+
+    network_section(&sheet, &clock);
+}
+
+/// The deformation network against the solver on the tapestry touch, with both costs.
+fn network_section(sheet: &Sheet, clock: &MonotonicClock) {
+    let steps: usize = std::env::var("NETWORK_STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(3000);
+    let touch = LoadCase {
+        points: vec![PointLoad { at: [0.5, 0.7], force: [0.0, 0.0, -1.0], radius: 0.03 }],
+        ..Default::default()
+    };
+    let t0 = clock.now();
+    let solver = SheetSolver::new(sheet.clone(), mesh_for_load(sheet, 48, &touch)).unwrap_or_else(|e| panic!("{e}"));
+    let reference = solver.solve(&touch).unwrap_or_else(|e| panic!("{e}"));
+    let solve_s = clock.now().seconds_since(t0);
+    let mut tr =
+        NetworkTrainer::new(sheet.clone(), touch, NetworkConfig::default(), 0).unwrap_or_else(|e| panic!("{e}"));
+    println!("\n### Deformation network vs sheet solver (tapestry, 1 N touch, 3 cm fingertip contact)\n");
+    println!("| training steps | training time | relative L2 error of u_n vs solver |");
+    println!("|---|---|---|");
+    let t0 = clock.now();
+    let mut done = 0;
+    let mut err = 1.0;
+    for chunk in [steps / 4, steps / 4, steps / 2] {
+        tr.train(chunk, 1e-2);
+        done += chunk;
+        err = relative_l2(tr.network(), |s, t| reference.sample(s, t)[2], sheet.size, 60);
+        println!("| {done} | {:.1} s | {:.2} % |", clock.now().seconds_since(t0), 100.0 * err);
+    }
+    let [ni, nj] = SheetMesh::with_long_side(48, sheet.size).nodes();
+    let mut tape = Tape::default();
+    let reps = 20;
+    let t0 = clock.now();
+    let mut acc = 0.0;
+    for _ in 0..reps {
+        for j in 0..nj {
+            for i in 0..ni {
+                let (s, t) = (sheet.size[0] * i as f64 / (ni - 1) as f64, sheet.size[1] * j as f64 / (nj - 1) as f64);
+                acc += tr.network().displacement(s, t, &mut tape);
+            }
+        }
+    }
+    std::hint::black_box(acc);
+    let net_ms = clock.now().seconds_since(t0) / reps as f64 * 1e3;
+    println!(
+        "\nError {:.2} % (target ≤ 5 %). Evaluating the {ni}×{nj} displacement grid: network {:.2} ms ({} parameters, \
+         one thread); the static solve it replaces {:.1} ms (assembly + factor + solve, {} unknowns).",
+        100.0 * err,
+        net_ms,
+        tr.network().parameter_count(),
+        solve_s * 1e3,
+        solver.equations()
     );
 }
