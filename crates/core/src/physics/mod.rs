@@ -14,6 +14,7 @@
 
 pub mod assembly;
 pub mod dynamics;
+pub mod fit;
 pub mod loads;
 pub mod material;
 pub mod mesh;

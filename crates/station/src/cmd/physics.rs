@@ -32,6 +32,35 @@ enum PhysicsCommand {
     Modes(ModesArgs),
     /// Modal simulation in wind (and an optional constant load), one field per frame.
     Simulate(SimulateArgs),
+    /// Fit the rest frame (plane + folds) to a trained density; writes scene.toml and
+    /// rest_offset.csv for a dataset that came without them.
+    FitSheet(FitSheetArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+struct FitSheetArgs {
+    /// Trained model (safetensors).
+    #[arg(long)]
+    model: PathBuf,
+    /// Dataset whose cameras say which side of the sheet is the front (optional).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Output folder (created): scene.toml and rest_offset.csv.
+    #[arg(long)]
+    out: PathBuf,
+    /// Material preset written into scene.toml.
+    #[arg(long, default_value = "wool")]
+    preset: String,
+    /// Edge held in the rest state: s_min, s_max, t_min, t_max (pinned) or none. A pinned
+    /// edge also gets gravity prestress (world −y).
+    #[arg(long, default_value = "t_max")]
+    pinned: String,
+    /// Densities below this are empty space.
+    #[arg(long, default_value_t = 5.0)]
+    threshold: f32,
+    /// Print a JSON summary.
+    #[arg(long)]
+    json: bool,
 }
 
 /// What every physics command needs to build the sheet.
@@ -157,6 +186,7 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
         PhysicsCommand::Solve(s) => solve(s).map(|_| ()),
         PhysicsCommand::Modes(m) => modes(m).map(|_| ()),
         PhysicsCommand::Simulate(s) => simulate(s),
+        PhysicsCommand::FitSheet(f) => fit_sheet(f),
     }
 }
 
@@ -316,6 +346,88 @@ fn simulate(a: SimulateArgs) -> Result<()> {
         print_json(&index)?;
     } else {
         eprintln!("wrote {} frames to {}", index.frames.len(), a.out.display());
+    }
+    Ok(())
+}
+
+fn fit_sheet(a: FitSheetArgs) -> Result<()> {
+    use selvedge_core::field::FieldBatch;
+    use selvedge_core::physics::fit::{fit_sheet as fit, SheetFitOptions};
+    use selvedge_types::scene::{BoundarySpec, EdgeCondition, MaterialSpec, PrestressSpec, SCENE_FORMAT};
+    let model = selvedge_core::checkpoint::load(&a.model)?;
+    let facing = match &a.data {
+        Some(d) => {
+            let cams = selvedge_core::dataset::Dataset::load_cameras_only(d, "train")
+                .with_context(|| format!("loading the cameras of {}", d.display()))?;
+            let n = cams.frames.len().max(1) as f32;
+            Some(cams.frames.iter().map(|f| f.camera.position()).sum::<glam::Vec3>() / n)
+        }
+        None => None,
+    };
+    let density = |pts: &[glam::Vec3]| -> Vec<f32> {
+        let mut out = vec![0.0; pts.len()];
+        let mut batch = FieldBatch::default();
+        let inside: Vec<usize> = (0..pts.len()).filter(|&i| model.aabb.contains(pts[i])).collect();
+        for chunk in inside.chunks(4096) {
+            batch.clear();
+            for &i in chunk {
+                batch.positions.push(model.cube.to_unit(pts[i]));
+                batch.dirs.push([0.0, 0.0, 1.0]);
+            }
+            model.field.forward_density(&mut batch);
+            for (k, &i) in chunk.iter().enumerate() {
+                out[i] = batch.sigma[k];
+            }
+        }
+        out
+    };
+    let opts = SheetFitOptions { threshold: a.threshold, ..Default::default() };
+    let fitted = fit(&density, &model.aabb, facing, opts)?;
+    let mut boundary = BoundarySpec::default();
+    let pinned = match a.pinned.as_str() {
+        "none" => false,
+        "s_min" => {
+            boundary.s_min = EdgeCondition::Pinned;
+            true
+        }
+        "s_max" => {
+            boundary.s_max = EdgeCondition::Pinned;
+            true
+        }
+        "t_min" => {
+            boundary.t_min = EdgeCondition::Pinned;
+            true
+        }
+        "t_max" => {
+            boundary.t_max = EdgeCondition::Pinned;
+            true
+        }
+        other => bail!("--pinned {other:?}: expected s_min, s_max, t_min, t_max or none"),
+    };
+    let scene = SceneSpec {
+        format: SCENE_FORMAT.to_string(),
+        sheet: fitted.sheet.clone(),
+        boundary,
+        material: MaterialSpec { preset: Some(a.preset.clone()), ..Default::default() },
+        prestress: pinned.then_some(PrestressSpec { gravity_m_s2: [0.0, -9.81, 0.0], tension_n_m: [0.0, 0.0] }),
+    };
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    scene.save(a.out.join("scene.toml"))?;
+    fitted.rest_offset.save(a.out.join("rest_offset.csv"))?;
+    let summary = serde_json::json!({
+        "width_m": fitted.sheet.width_m,
+        "height_m": fitted.sheet.height_m,
+        "origin_m": fitted.sheet.origin_m,
+        "s_axis": fitted.sheet.s_axis,
+        "t_axis": fitted.sheet.t_axis,
+        "band_m": fitted.sheet.band_m,
+        "occupied_samples": fitted.occupied,
+        "rms_rest_offset_m": fitted.rms_offset_m,
+    });
+    if a.json {
+        print_json(&summary)?;
+    } else {
+        eprintln!("wrote {}/scene.toml and rest_offset.csv ({})", a.out.display(), summary);
     }
     Ok(())
 }
