@@ -205,8 +205,9 @@ fn network_section(sheet: &Sheet, clock: &MonotonicClock) {
     let t0 = clock.now();
     let mut done = 0;
     let mut err = 1.0;
+    let lr = |done: usize| 1e-2 * 0.01f64.powf(done as f64 / steps as f64);
     for chunk in [steps / 4, steps / 4, steps / 2] {
-        tr.train(chunk, 1e-2);
+        tr.train_range(chunk, lr(done), lr(done + chunk));
         done += chunk;
         err = relative_l2(tr.network(), |s, t| reference.sample(s, t)[2], sheet.size, 60);
         println!("| {done} | {:.1} s | {:.2} % |", clock.now().seconds_since(t0), 100.0 * err);

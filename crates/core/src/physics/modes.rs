@@ -9,7 +9,7 @@
 use faer::{Mat, Side};
 use rand::{Rng, SeedableRng};
 
-use super::loads::LoadCase;
+use super::loads::{contact_points, LoadCase};
 use super::mesh::{SheetMesh, DOFS_PER_NODE};
 use super::solver::SheetSolver;
 use super::sparse::SparseSym;
@@ -32,6 +32,8 @@ pub struct ModalBasis {
     areal_density: f64,
     /// Node values of every mode, node-major: `node_values[node * K + k]`.
     node_values: Vec<f64>,
+    /// ∫ φ_k dA per mode: the modal force of a unit uniform pressure.
+    uniform: Vec<f64>,
 }
 
 impl ModalBasis {
@@ -55,6 +57,8 @@ impl ModalBasis {
                 node_values[node * kk + k] = s[node * DOFS_PER_NODE];
             }
         }
+        let unit = LoadCase { pressure: 1.0, ..Default::default() }.vectors(&mesh, mat.areal_density());
+        let uniform = shapes.iter().map(|s| s.iter().zip(&unit.components[2]).map(|(a, b)| a * b).sum()).collect();
         Ok(Self {
             mesh,
             eigenvalues,
@@ -62,6 +66,7 @@ impl ModalBasis {
             damping_ratio: mat.damping_ratio(),
             areal_density: mat.areal_density(),
             node_values,
+            uniform,
         })
     }
 
@@ -105,12 +110,32 @@ impl ModalBasis {
         &self.node_values
     }
 
-    /// Modal forces φ_kᵀ f of the transverse part of `load`, per unit modal mass.
+    /// Modal forces φ_kᵀ f of the transverse part of `load`, per unit modal mass: touches
+    /// by evaluating the modes at their contact quadrature points, pressure and gravity
+    /// change through the precomputed ∫ φ_k (cheap enough for ten contacts at 1 kHz).
+    /// Non-finite inputs contribute nothing.
     pub fn modal_forces(&self, load: &LoadCase, out: &mut [f64]) {
-        let f = load.vectors(&self.mesh, self.areal_density);
-        let fnn = &f.components[2];
-        for (k, o) in out.iter_mut().enumerate().take(self.len()) {
-            *o = self.shapes[k].iter().zip(fnn).map(|(a, b)| a * b).sum();
+        let kk = self.len();
+        let uniform = load.pressure + self.areal_density * load.gravity_change[2];
+        for (k, o) in out.iter_mut().enumerate().take(kk) {
+            *o = if uniform.is_finite() { uniform * self.uniform[k] } else { 0.0 };
+        }
+        for p in &load.points {
+            if !(p.at.iter().all(|x| x.is_finite()) && p.force[2].is_finite()) || p.force[2] == 0.0 {
+                continue;
+            }
+            for (pos, w) in contact_points(p, &self.mesh) {
+                let sh = self.mesh.shape(pos[0], pos[1]);
+                let f = w * p.force[2];
+                for (k, o) in out.iter_mut().enumerate().take(kk) {
+                    let shape = &self.shapes[k];
+                    let mut v = 0.0;
+                    for c in 0..16 {
+                        v += sh.n[c] * shape[sh.dofs[c]];
+                    }
+                    *o += f * v;
+                }
+            }
         }
     }
 

@@ -453,3 +453,28 @@ fn modal_superposition_reproduces_the_static_solution() {
     let far: f64 = (0..modes.len()).map(|k| d.amplitudes()[k] * modes.shape_at(k, 0.5, 0.2)).sum();
     assert!(rel(far, stat.sample(0.5, 0.2)[2]) < 0.05, "{far} vs {}", stat.sample(0.5, 0.2)[2]);
 }
+
+#[test]
+fn fast_modal_forces_equal_the_full_projection() {
+    let m = material(1e8, 0.3, 0.06, 2e-4, Some(1e-5), 0.02);
+    let b = edges(Free, Free, Free, Pinned);
+    let mut sh = sheet([1.0, 1.4], b, m, Prestress::NONE);
+    sh.prestress = sh.gravity_prestress([0.0, 0.0], [0.0, -9.81]);
+    let s = solver(sh, 16);
+    let modes = ModalBasis::compute(&s, 10).unwrap_or_else(|e| panic!("{e}"));
+    let load = LoadCase {
+        points: vec![
+            PointLoad { at: [0.3, 0.4], force: [0.2, 0.0, -1.0], radius: 0.0 },
+            PointLoad { at: [0.7, 1.0], force: [0.0, 0.0, 0.5], radius: 0.08 },
+        ],
+        pressure: 0.3,
+        gravity_change: [0.0, 0.0, 0.7],
+    };
+    let mut fast = vec![0.0; modes.len()];
+    modes.modal_forces(&load, &mut fast);
+    let full = load.vectors(modes.mesh(), 0.06);
+    for k in 0..modes.len() {
+        let slow: f64 = modes.shape(k).iter().zip(&full.components[2]).map(|(a, b)| a * b).sum();
+        assert!((fast[k] - slow).abs() < 1e-9 * (slow.abs() + 1e-6), "mode {k}: {} vs {slow}", fast[k]);
+    }
+}

@@ -342,6 +342,12 @@ impl NetworkTrainer {
 
     /// Runs `steps` Adam steps with the learning rate decaying from `lr` to `lr / 100`.
     pub fn train(&mut self, steps: usize, lr: f64) -> TrainReport {
+        self.train_range(steps, lr, 0.01 * lr)
+    }
+
+    /// Runs `steps` Adam steps with the learning rate decaying geometrically from
+    /// `lr_from` to `lr_to` (a long schedule can be run in pieces this way).
+    pub fn train_range(&mut self, steps: usize, lr_from: f64, lr_to: f64) -> TrainReport {
         let (b1, b2, eps) = (0.9f64, 0.999f64, 1e-12);
         let mut last = TrainReport::default();
         for i in 0..steps {
@@ -349,7 +355,7 @@ impl NetworkTrainer {
             let (rep, grad) = self.batch_loss(&samples);
             last = rep;
             self.step += 1;
-            let rate = lr * (0.01f64).powf(i as f64 / steps.max(1) as f64);
+            let rate = lr_from * (lr_to / lr_from).powf(i as f64 / steps.max(1) as f64);
             let (c1, c2) = (1.0 - b1.powi(self.step as i32), 1.0 - b2.powi(self.step as i32));
             let params = self.network.params_mut();
             for k in 0..params.len() {
