@@ -185,7 +185,8 @@ pub fn assemble_transverse(sheet: &Sheet, mesh: &SheetMesh, map: &DofMap) -> Sys
     let (mut kt, mut mt) = (TripletBuilder::new(n), TripletBuilder::new(n));
     let mut ke = [[0.0f64; 16]; 16];
     // Bending and mass matrices depend only on the element's size: computed once per size.
-    let mut cache: HashMap<(u64, u64), (Vec<ElementPoint>, Box<Mat16>, Box<Mat16>)> = HashMap::new();
+    type Bending = (Vec<ElementPoint>, Box<Mat16>, Box<Mat16>);
+    let mut cache: HashMap<(u64, u64), Bending> = HashMap::new();
     for ej in 0..mesh.cells[1] {
         for ei in 0..mesh.cells[0] {
             let (origin, h) = mesh.element(ei, ej);

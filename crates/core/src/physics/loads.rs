@@ -111,7 +111,7 @@ impl LoadCase {
 /// The contact pressure per unit force at distance `rho` from the centre of a contact of
 /// radius `r` (integrates to 1 over the disc).
 pub fn contact_pressure(rho: f64, r: f64) -> f64 {
-    if !(r > 0.0) || rho >= r {
+    if r.is_nan() || r <= 0.0 || rho >= r {
         return 0.0;
     }
     let x = 1.0 - (rho * rho) / (r * r);
