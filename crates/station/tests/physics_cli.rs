@@ -80,6 +80,30 @@ fn solve_matches_plate_theory_and_writes_the_csv_contract() {
             .expect("a node at the centre");
         assert!((centre[4] - expect).abs() < 0.01 * expect, "CSV centre {} vs {expect}", centre[4]);
     }
+    // --depth-m scales the load to a given depth.
+    let j = ok(&[
+        "physics",
+        "solve",
+        "--scene",
+        s(&ss),
+        "--load",
+        s(&point),
+        "--depth-m",
+        "0.06",
+        "--out",
+        s(&out),
+        "--json",
+    ]);
+    assert_eq!(j["max_abs_u_n_m"].as_f64(), Some(0.06));
+    let scale = j["load_scale"].as_f64().unwrap_or(0.0);
+    assert!((scale * 0.0116008 * 2.0 / D - 0.06).abs() < 0.01 * 0.06, "scale {scale}");
+    let peak = std::fs::read_to_string(&out)
+        .expect("csv")
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.rsplit(',').next().and_then(|x| x.parse::<f64>().ok()))
+        .fold(0.0f64, |m, x| m.max(x.abs()));
+    assert!((peak - 0.06).abs() < 1e-3, "{peak}");
     // --mesh sets the output grid.
     ok(&["physics", "solve", "--scene", s(&ss), "--load", s(&uniform), "--mesh", "10", "--out", s(&out), "--json"]);
     assert_eq!(std::fs::read_to_string(&out).expect("csv").lines().count(), 1 + 11 * 11);

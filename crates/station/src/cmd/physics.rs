@@ -85,9 +85,13 @@ struct SolveArgs {
     /// The loads: load.toml (DESIGN §8).
     #[arg(long)]
     load: PathBuf,
-    /// Displacement field to write (CSV at the mesh nodes).
+    /// Displacement field to write (CSV on the regular grid of --mesh).
     #[arg(long)]
     out: PathBuf,
+    /// Scale every load so that the largest |u_n| is this many metres (linear theory:
+    /// "press it 6 cm deep"); the JSON reports the factor.
+    #[arg(long)]
+    depth_m: Option<f64>,
     /// Print a JSON summary.
     #[arg(long)]
     json: bool,
@@ -148,6 +152,8 @@ pub struct SolveSummary {
     pub seconds: f64,
     /// Elements (s, t).
     pub mesh: [usize; 2],
+    /// Factor the loads were scaled by (1 without --depth-m).
+    pub load_scale: f64,
 }
 
 /// `physics modes --json`.
@@ -228,11 +234,34 @@ fn solve(a: SolveArgs) -> Result<SolveSummary> {
         .solve(&load)
         .with_context(|| format!("solving {} under {}", a.sheet.scene.display(), a.load.display()))?;
     let seconds = clock.now().seconds_since(t0);
-    let field = u.to_field(grid)?;
+    let (mut max, at) = u.max_abs_normal(&points);
+    let mut load_scale = 1.0;
+    let mut field = u.to_field(grid)?;
+    if let Some(depth) = a.depth_m {
+        if !(depth.is_finite() && depth > 0.0) {
+            bail!("--depth-m {depth}: must be positive");
+        }
+        if max == 0.0 {
+            bail!("--depth-m: the load does not move the sheet out of its plane, so it cannot be scaled to a depth");
+        }
+        load_scale = depth / max;
+        let (nx, ny) = (field.nx(), field.ny());
+        let scaled = DisplacementField::from_fn(nx, ny, field.width(), field.height(), |s, t| {
+            let v = u.sample(s, t);
+            [v[0] * load_scale, v[1] * load_scale, v[2] * load_scale]
+        })?;
+        field = scaled;
+        max = depth;
+    }
     field.save(&a.out)?;
-    let (max, at) = u.max_abs_normal(&points);
-    let summary =
-        SolveSummary { max_abs_u_n_m: max, at_m: at, dofs: solver.equations(), seconds, mesh: solver.mesh().cells };
+    let summary = SolveSummary {
+        max_abs_u_n_m: max,
+        at_m: at,
+        dofs: solver.equations(),
+        seconds,
+        mesh: solver.mesh().cells,
+        load_scale,
+    };
     if a.json {
         print_json(&summary)?;
     } else {
