@@ -42,7 +42,7 @@ fn main() {
     let sheet = tapestry();
     let load = press();
     println!(
-        "### Sheet solver (tapestry 1.0 × 1.4 m, wool, pinned top, hanging under gravity; 1 N press, 1 cm contact)\n"
+        "### Sheet solver on uniform meshes (tapestry 1.0 × 1.4 m, wool, pinned top, hanging under gravity; 1 N press, 1 cm contact)\n"
     );
     let reference = {
         let s = SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(192, sheet.size))
@@ -174,7 +174,7 @@ fn main() {
     println!("|---|---|---|");
     println!("| modal step (K = {}, one 1 ms step) | {:.3} µs | ≤ 20 µs |", basis.len(), step_us);
     println!("| displacement field for the renderer ({ni}×{nj} nodes) | {:.3} ms | ≤ 0.5 ms |", eval_ms);
-    println!("| modal forces of one touch (full load vector, K = {}) | {:.3} ms | — |", basis.len(), force_ms);
+    println!("| modal forces of one touch (1 cm contact, K = {}) | {:.3} ms | — |", basis.len(), force_ms);
     println!(
         "\nModal truncation (K = {}): static response of the kept modes vs the full static solve under the press: \
          relative L2 error {:.2} %, at the press {:.2} %.",
