@@ -184,3 +184,30 @@ impl ModalDynamics {
         Ok(())
     }
 }
+
+/// The quasi-static part of the response that the kept modes miss (the
+/// mode-acceleration correction): r = K⁻¹ f − Σ_k φ_k (φ_kᵀ f) / ω_k². Added to the modal
+/// displacement it makes the settled response under a press exact instead of ~25 % short
+/// right under the finger with K = 64. It costs one transverse back-substitution per
+/// load shape, so a station recomputes it when a contact moves, not every tick.
+pub fn static_correction(
+    solver: &super::SheetSolver,
+    basis: &ModalBasis,
+    load: &super::LoadCase,
+) -> Result<Vec<f64>, PhysicsError> {
+    let full = solver.solve(load)?;
+    let mut f = vec![0.0; basis.len()];
+    basis.modal_forces(load, &mut f);
+    let omega = basis.angular_frequencies();
+    let mut r = full.component(2).to_vec();
+    for k in 0..basis.len() {
+        if omega[k] > 0.0 {
+            let c = f[k] / (omega[k] * omega[k]);
+            for (x, p) in r.iter_mut().zip(basis.shape(k)) {
+                *x -= c * p;
+            }
+        }
+    }
+    // Node values only (what the renderer's field needs).
+    Ok(r.iter().step_by(super::mesh::DOFS_PER_NODE).copied().collect())
+}

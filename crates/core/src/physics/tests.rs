@@ -449,6 +449,20 @@ fn modal_superposition_reproduces_the_static_solution() {
     assert!(rel(w, projected) < 1e-9, "modal {w} vs modal static {projected}");
     let exact = stat.sample(0.5, 0.5)[2];
     assert!(rel(w, exact) < 0.15, "modal {w} vs static {exact}");
+    // With the quasi-static correction the settled response is the full static one.
+    let corr = super::dynamics::static_correction(&s, &modes, &load).unwrap_or_else(|e| panic!("{e}"));
+    let [ni, _] = modes.mesh().nodes();
+    let node = |s: f64, t: f64| {
+        let h = modes.mesh().spacing();
+        ((s / h[0]).round() as usize) + ((t / h[1]).round() as usize) * ni
+    };
+    let n = node(0.5, 0.5);
+    let (ns, nt) = (modes.mesh().lines(0), modes.mesh().lines(1));
+    let (xs, xt) = (ns[n % ni], nt[n / ni]);
+    let modal_node: f64 = (0..modes.len()).map(|k| d.amplitudes()[k] * modes.shape_at(k, xs, xt)).sum();
+    let corrected = modal_node + corr[n];
+    let exact_node = stat.sample(xs, xt)[2];
+    assert!(rel(corrected, exact_node) < 1e-6, "corrected {corrected} vs static {exact_node}");
     // Away from the press the truncation matters less.
     let far: f64 = (0..modes.len()).map(|k| d.amplitudes()[k] * modes.shape_at(k, 0.5, 0.2)).sum();
     assert!(rel(far, stat.sample(0.5, 0.2)[2]) < 0.05, "{far} vs {}", stat.sample(0.5, 0.2)[2]);
