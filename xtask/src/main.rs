@@ -5,6 +5,13 @@
 //! - `cargo xtask bench nerf [--seconds S]`: the NeRF benchmark (training throughput and
 //!   the time → PSNR/SSIM curve, render time at 512², parameters, peak memory) on the
 //!   built-in tapestry, printed as Markdown for docs/benchmarks.md.
+//! - `cargo xtask bench physics [--network-steps N]`: sheet solver, modes, modal step,
+//!   displacement evaluation and the deformation network against the solver.
+//! - `cargo xtask bench deform [--seconds S]`: a trained tapestry rendered deformed
+//!   against the generator's ground truth.
+
+mod bench_deform;
+mod bench_physics;
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -17,11 +24,13 @@ fn main() -> Result<()> {
         Some("ci") => ci(&root),
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("nerf") => bench_nerf(&root, &args[2..]),
-            other => bail!("unknown benchmark {other:?}; available: nerf"),
+            Some("deform") => bench_deform::bench_deform(&root, &args[2..]),
+            Some("physics") => bench_physics::bench_physics(&root, &args[2..]),
+            other => bail!("unknown benchmark {other:?}; available: nerf, deform, physics"),
         },
         Some("layering") => layering(&root),
         _ => {
-            eprintln!("usage: cargo xtask <ci | layering | bench nerf [--seconds S] [--out DIR]>");
+            eprintln!("usage: cargo xtask <ci | layering | bench nerf|deform|physics [options]>");
             std::process::exit(2);
         }
     }

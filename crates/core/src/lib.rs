@@ -14,11 +14,12 @@ pub mod rgba;
 
 pub use camera::{Aabb, Camera, Ray};
 pub mod checkpoint;
-pub mod physics;
 pub mod config;
+pub mod deform;
 pub mod field;
 pub mod model;
 pub mod occupancy;
+pub mod physics;
 pub mod render;
 pub mod sampler;
 pub mod train;

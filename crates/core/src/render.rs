@@ -1,13 +1,16 @@
 //! Volume rendering (paper eqs. 4–5): C = Σ T_i (1 − exp(−σ_i δ_i)) c_i with
 //! T_i = exp(−Σ_{j<i} σ_j δ_j), early termination once T < [`MIN_TRANSMITTANCE`], the rest
 //! of the ray showing the background. Its exact backward pass, and the CPU reference
-//! renderer of a whole view.
+//! renderer of a whole view, static ([`NerfModel::render_view`]) or deformed
+//! ([`NerfModel::render_deformed`], [`NerfModel::render_state`]; see [`crate::deform`]).
 
-use crate::camera::Camera;
+use crate::camera::{Camera, Ray};
+use crate::deform::{canonical_dir, DeformError, DeformedSampler, MapStats, RestSheet};
 use crate::field::FieldBatch;
 use crate::model::NerfModel;
-use crate::sampler::march;
+use crate::sampler::{march, RaySample};
 use rayon::prelude::*;
+use selvedge_types::DeformationState;
 
 /// Transmittance below which a ray stops (nothing behind can change the pixel by more
 /// than this fraction).
@@ -126,7 +129,11 @@ impl RenderedView {
 #[derive(Default)]
 struct TileScratch {
     batch: FieldBatch,
-    candidates: Vec<f32>,
+    lattice: Vec<f32>,
+    candidates: Vec<RaySample>,
+    gradients: Vec<glam::DMat3>,
+    sample_index: Vec<u32>,
+    stats: MapStats,
     ranges: Vec<(usize, usize)>,
     cursor: Vec<usize>,
     trans: Vec<f32>,
@@ -137,16 +144,72 @@ struct TileScratch {
     keep: Vec<u32>,
 }
 
+/// A view of a deformed scene with the tally of how its samples were mapped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeformedView {
+    /// The rendered view.
+    pub view: RenderedView,
+    /// How the samples in cells near the fabric were mapped.
+    pub stats: MapStats,
+}
+
+/// Where a tile's samples come from.
+#[derive(Clone, Copy)]
+enum Sampling<'a> {
+    /// The canonical scene as trained.
+    Static,
+    /// The scene deformed: samples mapped to the canonical scene.
+    Deformed(&'a DeformedSampler<'a>),
+}
+
 const TILE: usize = 128;
 
 impl NerfModel {
     /// Renders a camera view on the CPU (the reference renderer).
     pub fn render_view(&self, camera: &Camera, opts: &RenderOptions) -> RenderedView {
+        self.render_tiles(camera, opts, Sampling::Static).0
+    }
+
+    /// A deformation prepared for rendering with this model's occupancy grid (reuse it for
+    /// every view of the same deformation).
+    pub fn deformed_sampler<'a>(&'a self, map: &'a crate::deform::SheetDeformation<'a>) -> DeformedSampler<'a> {
+        DeformedSampler::new(map, &self.occupancy)
+    }
+
+    /// Renders a camera view of the scene deformed as `sampler` says (made by
+    /// [`NerfModel::deformed_sampler`] from this model). A zero displacement renders the
+    /// same image as [`NerfModel::render_view`].
+    pub fn render_deformed(
+        &self,
+        camera: &Camera,
+        sampler: &DeformedSampler<'_>,
+        opts: &RenderOptions,
+    ) -> DeformedView {
+        let (view, stats) = self.render_tiles(camera, opts, Sampling::Deformed(sampler));
+        DeformedView { view, stats }
+    }
+
+    /// Renders a camera view of `rest` deformed by `state`'s displacement (the whole view;
+    /// the dirty region is for ray caches). Errors when the field does not fit the sheet or
+    /// is not finite.
+    pub fn render_state(
+        &self,
+        camera: &Camera,
+        rest: &RestSheet,
+        state: &DeformationState,
+        opts: &RenderOptions,
+    ) -> Result<DeformedView, DeformError> {
+        let map = rest.deform(&state.displacement, "deformation state")?;
+        let sampler = self.deformed_sampler(&map);
+        Ok(self.render_deformed(camera, &sampler, opts))
+    }
+
+    fn render_tiles(&self, camera: &Camera, opts: &RenderOptions, sampling: Sampling<'_>) -> (RenderedView, MapStats) {
         let (w, h) = (camera.width as usize, camera.height as usize);
         let n = w * h;
         let mut rgba = vec![0f32; n * 4];
         let mut depth = vec![0f32; n];
-        let counts: Vec<(u64, u64)> = rgba
+        let counts: Vec<(u64, u64, MapStats)> = rgba
             .par_chunks_mut(TILE * 4)
             .zip(depth.par_chunks_mut(TILE))
             .enumerate()
@@ -154,37 +217,64 @@ impl NerfModel {
                 let first = tile * TILE;
                 let pixels: Vec<(u32, u32)> =
                     (first..first + dp.len()).map(|p| ((p % w) as u32, (p / w) as u32)).collect();
-                self.render_pixels(camera, &pixels, opts, s, px, dp)
+                s.stats = MapStats::default();
+                let (ds, cs) = self.render_pixels(camera, &pixels, opts, sampling, s, px, dp);
+                (ds, cs, s.stats)
             })
             .collect();
-        let (ds, cs) = counts.iter().fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-        RenderedView {
+        let mut stats = MapStats::default();
+        let (mut ds, mut cs) = (0, 0);
+        for (d, c, st) in &counts {
+            ds += d;
+            cs += c;
+            stats.merge(st);
+        }
+        let view = RenderedView {
             width: camera.width,
             height: camera.height,
             rgba,
             depth,
             density_samples: ds,
             colour_samples: cs,
+        };
+        (view, stats)
+    }
+
+    /// Appends `ray`'s samples to `s.candidates`.
+    fn sample_ray(&self, ray: &Ray, sampling: Sampling<'_>, s: &mut TileScratch) {
+        let params = self.march_params();
+        match sampling {
+            Sampling::Static => {
+                s.lattice.clear();
+                march(ray, &self.occupancy, params, 0.5, &mut s.lattice);
+                s.candidates.extend(s.lattice.iter().map(|&t| RaySample::plain(t, ray.at(t), ray.dir)));
+            }
+            Sampling::Deformed(d) => {
+                d.march(ray, params, 0.5, &mut s.candidates, &mut s.gradients, &mut s.stats);
+            }
         }
     }
 
     /// Renders the given pixels of `camera` into `rgba` (4 per pixel) and `depth`.
+    #[allow(clippy::too_many_arguments)]
     fn render_pixels(
         &self,
         camera: &Camera,
         pixels: &[(u32, u32)],
         opts: &RenderOptions,
+        sampling: Sampling<'_>,
         s: &mut TileScratch,
         rgba: &mut [f32],
         depth: &mut [f32],
     ) -> (u64, u64) {
         let params = self.march_params();
         s.candidates.clear();
+        s.gradients.clear();
         s.ranges.clear();
         let rays: Vec<_> = pixels.iter().map(|&(i, j)| camera.pixel_ray(i, j)).collect();
         for ray in &rays {
             let start = s.candidates.len();
-            march(ray, &self.occupancy, params, 0.5, &mut s.candidates);
+            self.sample_ray(ray, sampling, s);
             s.ranges.push((start, s.candidates.len()));
         }
         let nr = rays.len();
@@ -201,17 +291,19 @@ impl NerfModel {
             s.batch.clear();
             s.owner.clear();
             s.sample_t.clear();
+            s.sample_index.clear();
             for r in 0..nr {
                 if s.trans[r] < MIN_TRANSMITTANCE {
                     continue;
                 }
                 let end = s.ranges[r].1.min(s.cursor[r] + opts.samples_per_round);
                 for c in s.cursor[r]..end {
-                    let p = rays[r].at(s.candidates[c]);
-                    s.batch.positions.push(self.cube.to_unit(p));
-                    s.batch.dirs.push(rays[r].dir.to_array());
+                    let smp = s.candidates[c];
+                    s.batch.positions.push(self.cube.to_unit(smp.position));
+                    s.batch.dirs.push(smp.dir.to_array());
                     s.owner.push(r as u32);
-                    s.sample_t.push(s.candidates[c]);
+                    s.sample_t.push(smp.t);
+                    s.sample_index.push(c as u32);
                 }
                 s.cursor[r] = end;
             }
@@ -241,6 +333,16 @@ impl NerfModel {
             if !s.keep.is_empty() {
                 colour_samples += s.keep.len() as u64;
                 let keep = std::mem::take(&mut s.keep);
+                if !s.gradients.is_empty() {
+                    // Deformed samples see their view direction turned into the canonical
+                    // frame; only those whose colour counts pay for the polar decomposition.
+                    for &k in &keep {
+                        let smp = &s.candidates[s.sample_index[k as usize] as usize];
+                        if smp.gradient != RaySample::NO_GRADIENT {
+                            s.batch.dirs[k as usize] = canonical_dir(smp, &s.gradients).to_array();
+                        }
+                    }
+                }
                 self.field.forward_colour_subset(&mut s.batch, &keep);
                 for (j, &k) in keep.iter().enumerate() {
                     let k = k as usize;

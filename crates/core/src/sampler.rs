@@ -6,6 +6,34 @@ use crate::camera::Ray;
 use crate::occupancy::OccupancyGrid;
 use glam::Vec3;
 
+/// One sample of a ray ready for the field: its distance along the ray, the point the
+/// field is evaluated at (the ray's own for a static scene, the canonical one for a
+/// deformed scene) and its view direction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RaySample {
+    /// Distance along the ray (the sample stands for [t, t + step)).
+    pub t: f32,
+    /// World point the field is evaluated at.
+    pub position: Vec3,
+    /// Unit world view direction.
+    pub dir: Vec3,
+    /// [`RaySample::NO_GRADIENT`], or the index of the deformation gradient F in the list
+    /// the deformed marcher filled: the colour network then sees Rᵀ·dir with R the polar
+    /// rotation of F (computed only for the samples whose colour is needed).
+    pub gradient: u32,
+}
+
+impl RaySample {
+    /// `gradient` of a sample whose view direction is used as it is.
+    pub const NO_GRADIENT: u32 = u32::MAX;
+
+    /// A sample seen along its own direction.
+    #[inline]
+    pub fn plain(t: f32, position: Vec3, dir: Vec3) -> Self {
+        RaySample { t, position, dir, gradient: Self::NO_GRADIENT }
+    }
+}
+
 /// Where and how densely rays are sampled.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MarchParams {

@@ -27,6 +27,9 @@
 //! - **Pixels**: n × n stratified jittered samples (seeded per camera and pixel); alpha is
 //!   the fraction that hit the sheet, rgb the sRGB encoding of their mean linear colour
 //!   (straight alpha, 0 where nothing was hit).
+//!
+//! [`shapes`] holds the standard displacement fields (a 6 cm press, a 4 cm wind billow)
+//! that tests and benchmarks of deformed rendering use.
 
 #![warn(missing_docs)]
 
@@ -34,6 +37,7 @@ mod dataset;
 mod error;
 pub mod folds;
 pub mod render;
+pub mod shapes;
 pub mod surface;
 pub mod texture;
 pub mod views;
@@ -46,6 +50,7 @@ pub use error::SynthError;
 pub use folds::Folds;
 pub use render::{Lighting, Renderer};
 pub use selvedge_types::scene::DisplacementField;
+pub use shapes::{DisplacementShape, PressShape, WindShape};
 pub use surface::{Hit, RestShape, SheetSurface};
 pub use texture::TapestryTexture;
 pub use views::ViewRig;

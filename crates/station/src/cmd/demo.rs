@@ -36,6 +36,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         test_views: 12,
         seed: a.seed,
         displacement: None,
+        displacement_shape: None,
         json: false,
     })?;
     eprintln!("[2/4] training for {} s", a.seconds);
@@ -55,6 +56,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         data: scene.clone(),
         split: "test".into(),
         out: pred.clone(),
+        displacement: None,
         json: false,
     })?;
     eprintln!("[4/4] scoring against the generator's ground truth");

@@ -1,13 +1,17 @@
 //! `selvedge render`: every view of a split rendered with a trained model, written as
-//! `<name>.png` (RGBA, straight alpha).
+//! `<name>.png` (RGBA, straight alpha). With `--displacement FIELD.csv` the fabric is
+//! shown deformed by the field (DESIGN §4): the dataset's `scene.toml` (and the rest
+//! offset it names) says where the sheet is.
 
 use crate::output::print_json;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
+use selvedge_core::deform::{check_finite, MapStats, RestSheet};
 use selvedge_core::render::RenderOptions;
 use selvedge_display::headless::save_view;
+use selvedge_types::scene::DisplacementField;
 use selvedge_types::{Clock, MonotonicClock};
 use std::path::PathBuf;
 
@@ -26,9 +30,32 @@ pub struct RenderArgs {
     /// Output folder (created).
     #[arg(long)]
     pub out: PathBuf,
+    /// Render the fabric deformed by this displacement field (DESIGN §8 CSV, sheet frame,
+    /// spanning the sheet of DATA/scene.toml).
+    #[arg(long, value_name = "FIELD.csv")]
+    pub displacement: Option<PathBuf>,
     /// Print one JSON line per view and a summary.
     #[arg(long)]
     pub json: bool,
+}
+
+/// How a deformed render went.
+#[derive(Debug, serde::Serialize)]
+pub struct DeformedSummary {
+    /// The displacement field.
+    pub field: PathBuf,
+    /// Largest |u| component, metres.
+    pub max_abs_u_m: f64,
+    /// Bound on the in-plane gradient of rest offset + field.
+    pub in_plane_lipschitz_bound: f64,
+    /// Whether that bound is < 1 (the inverse map is unique and always converges).
+    pub contraction: bool,
+    /// Occupancy cells whose samples went through the map.
+    pub mapped_cells: usize,
+    /// Seconds spent preparing the deformation (once for all views).
+    pub setup_seconds: f64,
+    /// Sample tallies over all views.
+    pub samples: MapStats,
 }
 
 /// What a render run did.
@@ -36,24 +63,67 @@ pub struct RenderArgs {
 pub struct RenderSummary {
     /// Views written.
     pub views: usize,
-    /// Mean seconds per view.
+    /// Mean seconds per view (rendering and writing the PNG).
     pub seconds_per_view: f64,
     /// Mean density samples per ray.
     pub samples_per_ray: f64,
+    /// Present when rendered with `--displacement`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deformed: Option<DeformedSummary>,
+}
+
+/// Reads DATA/scene.toml with its rest offset and the displacement field; errors name the
+/// file at fault.
+fn load_deformation(a: &RenderArgs, field_path: &std::path::Path) -> Result<(RestSheet, DisplacementField)> {
+    let scene_path = a.data.join("scene.toml");
+    if !scene_path.is_file() {
+        bail!(
+            "{}: not found; --displacement needs the scene description (sheet geometry) beside the dataset",
+            scene_path.display()
+        );
+    }
+    let (scene, rest) = RestSheet::from_scene_file(&scene_path)?;
+    let field = DisplacementField::load(field_path)?;
+    let origin = field_path.display().to_string();
+    field.check_extent(scene.sheet.width_m, scene.sheet.height_m, &origin).with_context(|| {
+        format!("{origin} does not fit the sheet of {} (the field must span the sheet)", scene_path.display())
+    })?;
+    check_finite(&field, &origin)?;
+    Ok((rest, field))
 }
 
 /// Runs the command.
 pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     let model = checkpoint::load(&a.model)?;
+    let deformation = match &a.displacement {
+        Some(p) => Some((p.clone(), load_deformation(&a, p)?)),
+        None => None,
+    };
     let cams = Dataset::load_cameras_only(&a.data, &a.split)
         .with_context(|| format!("loading cameras of split {:?} of {}", a.split, a.data.display()))?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let clock = MonotonicClock::new();
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let opts = RenderOptions::default();
+    let setup_start = clock.now();
+    let map = match &deformation {
+        Some((p, (rest, field))) => Some((p, rest.deform(field, &p.display().to_string())?)),
+        None => None,
+    };
+    let sampler = map.as_ref().map(|(_, m)| model.deformed_sampler(m));
+    let setup_seconds = clock.now().seconds_since(setup_start);
     let mut spr = 0.0;
+    let mut stats = MapStats::default();
+    let loop_start = clock.now();
     for f in &cams.frames {
         let t0 = clock.now();
-        let view = model.render_view(&f.camera, &opts);
+        let view = match &sampler {
+            Some(s) => {
+                let d = model.render_deformed(&f.camera, s, &opts);
+                stats.merge(&d.stats);
+                d.view
+            }
+            None => model.render_view(&f.camera, &opts),
+        };
         let secs = clock.now().seconds_since(t0);
         let path = a.out.join(format!("{}.png", f.name));
         save_view(&view, &path)?;
@@ -65,20 +135,44 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         }
     }
     let n = cams.frames.len().max(1) as f64;
+    let deformed = match (&map, &sampler) {
+        (Some((p, m)), Some(s)) => Some(DeformedSummary {
+            field: (*p).clone(),
+            max_abs_u_m: m.max_abs_displacement(),
+            in_plane_lipschitz_bound: m.convergence().lipschitz_bound,
+            contraction: m.convergence().contraction,
+            mapped_cells: s.marked_cells(),
+            setup_seconds,
+            samples: stats,
+        }),
+        _ => None,
+    };
+    if let Some(d) = &deformed {
+        if !d.contraction {
+            eprintln!(
+                "warning: {}: in-plane gradient bound {:.3} ≥ 1, the sheet may fold over itself; {} samples could not be mapped",
+                d.field.display(),
+                d.in_plane_lipschitz_bound,
+                d.samples.unresolved
+            );
+        }
+    }
     let summary = RenderSummary {
         views: cams.frames.len(),
-        seconds_per_view: clock.now().as_secs_f64() / n,
+        seconds_per_view: clock.now().seconds_since(loop_start) / n,
         samples_per_ray: spr / n,
+        deformed,
     };
     if a.json {
         print_json(&summary)?;
     } else {
         eprintln!(
-            "rendered {} views to {} ({:.3} s/view, {:.1} samples/ray)",
+            "rendered {} views to {} ({:.3} s/view, {:.1} samples/ray{})",
             summary.views,
             a.out.display(),
             summary.seconds_per_view,
-            summary.samples_per_ray
+            summary.samples_per_ray,
+            if summary.deformed.is_some() { ", deformed" } else { "" }
         );
     }
     Ok(summary)

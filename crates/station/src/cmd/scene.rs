@@ -1,12 +1,16 @@
 //! `selvedge scene`: writes a synthetic textile scene with exact ground truth as a
-//! transforms.json dataset (plus scene.toml and rest_offset.csv).
+//! transforms.json dataset (plus scene.toml and rest_offset.csv), optionally with a
+//! `deformed_test` split of the sheet under a displacement field.
 
 use crate::output::print_json;
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use selvedge_synth::{generate_tapestry, TapestryOptions};
+use selvedge_synth::{generate_tapestry, tapestry_scene, DisplacementShape, TapestryOptions};
 use selvedge_types::scene::DisplacementField;
 use std::path::PathBuf;
+
+/// Where `--displacement-shape` writes its field, inside the output folder.
+pub const DISPLACEMENT_FILE: &str = "displacement.csv";
 
 /// Arguments of `selvedge scene`.
 #[derive(Args, Debug, Clone)]
@@ -31,8 +35,13 @@ pub struct SceneArgs {
     pub seed: u64,
     /// Also render the test cameras with the sheet deformed by this displacement field
     /// (DESIGN §8 CSV) as split `deformed_test`.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "displacement_shape")]
     pub displacement: Option<PathBuf>,
+    /// Like --displacement, with a built-in shape: `press` (a 6 cm dent at the centre,
+    /// R = 0.25 m) or `wind` (a 4 cm billow, still along the pinned top edge). The field is
+    /// also written as `displacement.csv` in the output folder.
+    #[arg(long, value_name = "SHAPE")]
+    pub displacement_shape: Option<DisplacementShape>,
     /// Print a JSON summary.
     #[arg(long)]
     pub json: bool,
@@ -46,9 +55,16 @@ pub fn run(a: SceneArgs) -> Result<()> {
     if !(8..=4096).contains(&a.res) {
         bail!("--res {}: must be between 8 and 4096", a.res);
     }
-    let displacement = match &a.displacement {
-        Some(p) => Some(DisplacementField::load(p)?),
-        None => None,
+    let displacement = match (&a.displacement, a.displacement_shape) {
+        (Some(p), _) => Some(DisplacementField::load(p)?),
+        (None, Some(shape)) => {
+            let field = shape.field(&tapestry_scene().sheet)?;
+            std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+            let path = a.out.join(DISPLACEMENT_FILE);
+            field.save(&path)?;
+            Some(field)
+        }
+        (None, None) => None,
     };
     let opts = TapestryOptions {
         resolution: a.res,

@@ -1,0 +1,636 @@
+//! The exact map from a world point of the deformed scene back to the canonical (rest)
+//! scene the radiance field was trained on.
+//!
+//! Geometry (sheet frame (s, t, n), [`SheetSpec`]): the rest mid-surface is
+//! P(s, t) = world_point(s, t, r(s, t)) with r the rest offset, and the band
+//! |c| ≤ `band_m` of points P(s, t) + c·n̂ (n̂ the sheet normal, c the offset along it)
+//! moves rigidly along n̂ with its mid-surface point: canonical X = P(s, t) + c·n̂ maps to
+//! world x = world_point(s, t, r + u) + c·n̂ = X + u(s, t), u constant across the band.
+//!
+//! Inverse: with (a, b, h) the sheet-frame coordinates of x, the material point solves the
+//! in-plane equation (s, t) + w(s, t) = (a, b), w = r_in + u_in, then
+//! c = h − r_n(s, t) − u_n(s, t) and X = x − u(s, t). The in-plane solve is Newton's method
+//! safeguarded by the fixed-point iteration p ← (a, b) − w(p): whenever ‖∇w‖ ≤ L < 1 that
+//! map is a contraction (Banach), so it converges from any start and each of its steps
+//! shrinks the residual g(p) = p + w(p) − (a, b) by at least L (g(p − g) = w(p − g) − w(p)).
+//! A Newton step is kept only when it shrinks the residual by max(L, ½) at least, so the
+//! combined iteration converges at least linearly with rate max(L, ½), and quadratically
+//! once Newton takes over; the error in (s, t) is at most ‖g‖/(1 − L). L is bounded per
+//! field from its node differences ([`InPlaneConvergence`]); where the bound is ≥ 1 the
+//! map may fold and the solve may fail: that is reported, per point
+//! ([`SampleMap::Unresolved`]) and per field. Points converge to a residual of 1e-11 of the
+//! sheet size; anything above [`RESIDUAL_TOLERANCE`] × size counts as unresolved.
+//!
+//! Classification of x, in this order: in the deformed band (material point within the
+//! sheet grown by `band_m` on every edge, |c| ≤ band) → [`SampleMap::Fabric`]; else in the
+//! rest band (the same test with u = 0) → [`SampleMap::Vacated`], empty space the fabric
+//! left; else [`SampleMap::Static`], the rest of the scene, mapped by the identity. Beyond
+//! the sheet's edges the field is clamped (constant, as [`DisplacementField`] samples it),
+//! so the border strip moves with the edge it belongs to.
+//!
+//! Deformation gradient: F = ∂x/∂X = I + ∇u in the sheet frame (∂u/∂c = 0; with an in-plane
+//! rest offset the material derivatives are chained through (I + ∇r_in)⁻¹), expressed in
+//! world axes. View directions go to the canonical frame by the rotation of its polar
+//! decomposition F = R S ([`super::polar`]), d_c = Rᵀ d; normals go to the world by F⁻ᵀ.
+
+use std::path::Path;
+
+use glam::{DMat2, DMat3, DVec2, DVec3};
+use selvedge_types::scene::{DisplacementField, FieldSample, SceneError, SceneSpec, SheetSpec};
+
+use super::polar::polar_decomposition;
+
+/// Largest in-plane residual ‖(s, t) + w(s, t) − (a, b)‖ a mapped point may keep, as a
+/// fraction of the sheet size max(width, height).
+pub const RESIDUAL_TOLERANCE: f64 = 1e-6;
+/// Residual the solve iterates down to, as a fraction of the sheet size.
+const SOLVE_TOLERANCE: f64 = 1e-11;
+/// Most iterations of the in-plane solve.
+const MAX_ITERATIONS: u32 = 60;
+/// Most halvings of a Newton step when neither it nor the fixed-point step helps.
+const MAX_HALVINGS: u32 = 12;
+
+/// Why a deformation could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum DeformError {
+    /// Reading or validating the scene or a field failed (the message names the file).
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// A field node holds NaN or an infinite value.
+    #[error(
+        "{origin}: node (i {i}, j {j}) at (s {s_m} m, t {t_m} m): {component} is {value}; displacements must be finite"
+    )]
+    NonFinite {
+        /// The field's file (or name).
+        origin: String,
+        /// Node column.
+        i: usize,
+        /// Node row.
+        j: usize,
+        /// Material coordinate s of the node.
+        s_m: f64,
+        /// Material coordinate t of the node.
+        t_m: f64,
+        /// `u_s_m`, `u_t_m` or `u_n_m`.
+        component: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// The sheet geometry is unusable.
+    #[error("sheet.{key} {message}")]
+    Sheet {
+        /// Key below `[sheet]`.
+        key: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// The sheet's frame: world = origin + Q · (a, b, h), Q = [s_axis | t_axis | n].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SheetFrame {
+    origin: DVec3,
+    q: DMat3,
+    q_inv: DMat3,
+}
+
+impl SheetFrame {
+    fn new(sheet: &SheetSpec) -> Result<Self, DeformError> {
+        let s = DVec3::from_array(sheet.s_axis);
+        let t = DVec3::from_array(sheet.t_axis);
+        let n = DVec3::from_array(sheet.normal());
+        let q = DMat3::from_cols(s, t, n);
+        let det = q.determinant();
+        if !(q.is_finite() && det > 0.5) {
+            return Err(DeformError::Sheet {
+                key: "s_axis",
+                message: format!("and sheet.t_axis must be orthonormal (frame determinant {det})"),
+            });
+        }
+        let origin = DVec3::from_array(sheet.origin_m);
+        if !origin.is_finite() {
+            return Err(DeformError::Sheet { key: "origin_m", message: "must be finite".into() });
+        }
+        Ok(SheetFrame { origin, q, q_inv: q.inverse() })
+    }
+
+    #[inline]
+    fn sheet_of(&self, x: DVec3) -> DVec3 {
+        self.q_inv * (x - self.origin)
+    }
+
+    #[inline]
+    fn world_of(&self, p: DVec3) -> DVec3 {
+        self.origin + self.q * p
+    }
+
+    /// A sheet-frame matrix (e.g. F) in world axes.
+    fn matrix_to_world(&self, m: DMat3) -> DMat3 {
+        self.q * m * self.q_inv
+    }
+}
+
+/// Bounds on a field's partial derivatives, per component (u_s, u_t, u_n): the largest
+/// node difference over the node spacing, which bounds the slope of the bilinear
+/// interpolant everywhere (and of its clamped extension beyond the sheet).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SlopeBounds {
+    /// max |∂u_c/∂s|.
+    pub d_ds: [f64; 3],
+    /// max |∂u_c/∂t|.
+    pub d_dt: [f64; 3],
+}
+
+impl SlopeBounds {
+    /// The bounds of `field`.
+    pub fn of(field: &DisplacementField) -> Self {
+        let (nx, ny) = (field.nx(), field.ny());
+        let ds = field.width() / (nx - 1) as f64;
+        let dt = field.height() / (ny - 1) as f64;
+        let mut out = SlopeBounds::default();
+        for (c, comp) in [field.u_s(), field.u_t(), field.u_n()].into_iter().enumerate() {
+            let (mut ms, mut mt) = (0.0f64, 0.0f64);
+            for j in 0..ny {
+                for i in 0..nx {
+                    let k = j * nx + i;
+                    if i + 1 < nx {
+                        ms = ms.max((comp[k + 1] - comp[k]).abs());
+                    }
+                    if j + 1 < ny {
+                        mt = mt.max((comp[k + nx] - comp[k]).abs());
+                    }
+                }
+            }
+            out.d_ds[c] = ms / ds;
+            out.d_dt[c] = mt / dt;
+        }
+        out
+    }
+
+    fn plus(&self, o: &SlopeBounds) -> SlopeBounds {
+        SlopeBounds {
+            d_ds: std::array::from_fn(|c| self.d_ds[c] + o.d_ds[c]),
+            d_dt: std::array::from_fn(|c| self.d_dt[c] + o.d_dt[c]),
+        }
+    }
+
+    /// A bound on the in-plane Jacobian's spectral norm (its Frobenius norm).
+    fn in_plane_norm(&self) -> f64 {
+        (self.d_ds[0].powi(2) + self.d_dt[0].powi(2) + self.d_ds[1].powi(2) + self.d_dt[1].powi(2)).sqrt()
+    }
+}
+
+/// Whether the in-plane solve is guaranteed to converge for a field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InPlaneConvergence {
+    /// Upper bound L on ‖∇w_in‖ over the sheet (w = rest offset + displacement).
+    pub lipschitz_bound: f64,
+    /// L < 1: the fixed-point map is a contraction, the solution is unique and found
+    /// from any start.
+    pub contraction: bool,
+}
+
+/// The sheet at rest: the canonical geometry a trained model shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RestSheet {
+    sheet: SheetSpec,
+    frame: SheetFrame,
+    rest: Option<DisplacementField>,
+    rest_in_plane: bool,
+    rest_slopes: SlopeBounds,
+}
+
+fn zero_sample() -> FieldSample {
+    FieldSample { value: [0.0; 3], d_ds: [0.0; 3], d_dt: [0.0; 3] }
+}
+
+/// Checks that every node of `field` is finite; errors name `origin` and the node.
+pub fn check_finite(field: &DisplacementField, origin: &str) -> Result<(), DeformError> {
+    let names = ["u_s_m", "u_t_m", "u_n_m"];
+    for (c, comp) in [field.u_s(), field.u_t(), field.u_n()].into_iter().enumerate() {
+        if let Some(k) = comp.iter().position(|v| !v.is_finite()) {
+            let (i, j) = (k % field.nx(), k / field.nx());
+            return Err(DeformError::NonFinite {
+                origin: origin.to_string(),
+                i,
+                j,
+                s_m: field.node_s(i),
+                t_m: field.node_t(j),
+                component: names[c],
+                value: comp[k],
+            });
+        }
+    }
+    Ok(())
+}
+
+impl RestSheet {
+    /// The rest sheet of `sheet`, with its rest offset (`None`: flat). The offset must
+    /// span the sheet and be finite.
+    pub fn new(sheet: &SheetSpec, rest: Option<DisplacementField>) -> Result<Self, DeformError> {
+        for (key, v) in [("width_m", sheet.width_m), ("height_m", sheet.height_m), ("band_m", sheet.band_m)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(DeformError::Sheet { key, message: format!("must be positive and finite (found {v})") });
+            }
+        }
+        let frame = SheetFrame::new(sheet)?;
+        if let Some(r) = &rest {
+            r.check_extent(sheet.width_m, sheet.height_m, "rest offset")?;
+            check_finite(r, "rest offset")?;
+        }
+        let rest_in_plane = rest.as_ref().is_some_and(|r| r.u_s().iter().chain(r.u_t()).any(|v| *v != 0.0));
+        let rest_slopes = rest.as_ref().map(SlopeBounds::of).unwrap_or_default();
+        Ok(RestSheet { sheet: sheet.clone(), frame, rest, rest_in_plane, rest_slopes })
+    }
+
+    /// Reads `scene.toml` and the rest-offset CSV it names (relative to its folder); errors
+    /// name the file.
+    pub fn from_scene_file(path: &Path) -> Result<(SceneSpec, RestSheet), DeformError> {
+        let scene = SceneSpec::load(path)?;
+        let rest = match scene.rest_offset_path(path) {
+            Some(p) => {
+                let f = DisplacementField::load(&p)?;
+                f.check_extent(scene.sheet.width_m, scene.sheet.height_m, &p.display().to_string())?;
+                check_finite(&f, &p.display().to_string())?;
+                Some(f)
+            }
+            None => None,
+        };
+        let rest = RestSheet::new(&scene.sheet, rest)?;
+        Ok((scene, rest))
+    }
+
+    /// The sheet geometry.
+    pub fn sheet(&self) -> &SheetSpec {
+        &self.sheet
+    }
+
+    /// The rest offset, if any.
+    pub fn rest_offset(&self) -> Option<&DisplacementField> {
+        self.rest.as_ref()
+    }
+
+    /// The sheet size the residual tolerance refers to: max(width, height).
+    pub fn size(&self) -> f64 {
+        self.sheet.width_m.max(self.sheet.height_m)
+    }
+
+    /// How far beyond each edge the band extends (the border strip that moves with the
+    /// edge): the band half-thickness.
+    pub fn edge_margin(&self) -> f64 {
+        self.sheet.band_m
+    }
+
+    fn rest_sample(&self, s: f64, t: f64) -> FieldSample {
+        match &self.rest {
+            Some(r) => r.sample_with_gradient(s, t),
+            None => zero_sample(),
+        }
+    }
+
+    fn inside(&self, s: f64, t: f64) -> bool {
+        let m = self.edge_margin();
+        (-m..=self.sheet.width_m + m).contains(&s) && (-m..=self.sheet.height_m + m).contains(&t)
+    }
+
+    /// World position of canonical point (s, t, c): the rest surface point of material
+    /// (s, t) moved c along the sheet normal.
+    pub fn world_from_material(&self, s: f64, t: f64, c: f64) -> DVec3 {
+        let r = self.rest_sample(s, t).value;
+        self.frame.world_of(DVec3::new(s + r[0], t + r[1], r[2] + c))
+    }
+
+    /// The deformation of this sheet by `displacement` (sheet frame, spanning the sheet,
+    /// finite); errors name `origin` (the field's file).
+    pub fn deform<'a>(
+        &'a self,
+        displacement: &'a DisplacementField,
+        origin: &str,
+    ) -> Result<SheetDeformation<'a>, DeformError> {
+        displacement.check_extent(self.sheet.width_m, self.sheet.height_m, origin)?;
+        check_finite(displacement, origin)?;
+        let u_slopes = SlopeBounds::of(displacement);
+        let total = self.rest_slopes.plus(&u_slopes);
+        let l = total.in_plane_norm();
+        let u_in_plane = displacement.u_s().iter().chain(displacement.u_t()).any(|v| *v != 0.0);
+        Ok(SheetDeformation {
+            rest: self,
+            u: displacement,
+            in_plane: u_in_plane || self.rest_in_plane,
+            slopes: total,
+            convergence: InPlaneConvergence { lipschitz_bound: l, contraction: l < 1.0 },
+            max_abs: displacement.max_abs(),
+        })
+    }
+}
+
+/// A world point mapped onto the moving fabric band.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FabricPoint {
+    /// Material coordinates (s, t) of the point's mid-surface point.
+    pub material: [f64; 2],
+    /// Offset c along the sheet normal from the mid-surface (|c| ≤ band).
+    pub normal_offset: f64,
+    /// u(s, t) in world axes: the canonical point is X = x − this.
+    pub displacement_world: DVec3,
+    /// F = ∂x/∂X in world axes.
+    pub gradient: DMat3,
+    /// In-plane residual of the solve, metres.
+    pub residual_m: f64,
+    /// Iterations the solve took.
+    pub iterations: u32,
+}
+
+impl FabricPoint {
+    /// The canonical point of world point `x`.
+    pub fn canonical(&self, x: DVec3) -> DVec3 {
+        x - self.displacement_world
+    }
+
+    /// The rotation R of F = R S (world axes); the identity where F is.
+    pub fn rotation(&self) -> DMat3 {
+        polar_decomposition(self.gradient).map_or(DMat3::IDENTITY, |p| p.rotation)
+    }
+
+    /// A world view direction carried into the canonical frame, d_c = Rᵀ d (unchanged,
+    /// bit for bit, where F = I).
+    pub fn view_to_canonical(&self, d: DVec3) -> DVec3 {
+        if self.gradient == DMat3::IDENTITY {
+            return d;
+        }
+        self.rotation().transpose() * d
+    }
+
+    /// A canonical surface normal carried to the world, normalize(F⁻ᵀ n).
+    pub fn normal_to_world(&self, n: DVec3) -> DVec3 {
+        let m = self.gradient.inverse().transpose() * n;
+        let l = m.length();
+        if l > 0.0 && l.is_finite() {
+            m / l
+        } else {
+            n
+        }
+    }
+}
+
+/// Where a world sample of the deformed scene comes from in the canonical scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SampleMap {
+    /// On the moving band: evaluate the field at [`FabricPoint::canonical`].
+    Fabric(FabricPoint),
+    /// In the rest band the fabric has left: empty (density 0).
+    Vacated,
+    /// Outside both bands: the static rest of the scene, at the same point.
+    Static,
+    /// The in-plane solve did not reach [`RESIDUAL_TOLERANCE`] (only possible where the
+    /// field is not a contraction) or the point is not finite: treated as empty.
+    Unresolved,
+}
+
+/// The result of the in-plane solve at one point.
+#[derive(Debug, Clone, Copy)]
+struct InPlane {
+    p: DVec2,
+    rest: FieldSample,
+    u: FieldSample,
+    residual: f64,
+    iterations: u32,
+}
+
+/// One deformation of a [`RestSheet`]: the world ↔ canonical map of its band.
+#[derive(Debug, Clone)]
+pub struct SheetDeformation<'a> {
+    rest: &'a RestSheet,
+    u: &'a DisplacementField,
+    in_plane: bool,
+    slopes: SlopeBounds,
+    convergence: InPlaneConvergence,
+    max_abs: f64,
+}
+
+impl<'a> SheetDeformation<'a> {
+    /// The rest sheet.
+    pub fn rest(&self) -> &'a RestSheet {
+        self.rest
+    }
+
+    /// The displacement field.
+    pub fn displacement(&self) -> &'a DisplacementField {
+        self.u
+    }
+
+    /// Convergence guarantee of the in-plane solve for this field.
+    pub fn convergence(&self) -> InPlaneConvergence {
+        self.convergence
+    }
+
+    /// Largest |component| of the displacement.
+    pub fn max_abs_displacement(&self) -> f64 {
+        self.max_abs
+    }
+
+    /// World position of material point (s, t) at offset c along the normal, deformed.
+    pub fn world_from_material(&self, s: f64, t: f64, c: f64) -> DVec3 {
+        let r = self.rest.rest_sample(s, t).value;
+        let u = self.u.sample(s, t);
+        self.rest.frame.world_of(DVec3::new(s + r[0] + u[0], t + r[1] + u[1], r[2] + u[2] + c))
+    }
+
+    /// Rest offset (+ displacement when `with_u`) at p, and the in-plane part w and its
+    /// Jacobian. The rest offset is only sampled when it has an in-plane part (otherwise
+    /// the returned rest sample is zero: callers sample it once at the solution).
+    #[inline]
+    fn eval(&self, p: DVec2, with_u: bool) -> (FieldSample, FieldSample, DVec2, DMat2) {
+        let rest = if self.rest.rest_in_plane { self.rest.rest_sample(p.x, p.y) } else { zero_sample() };
+        let u = if with_u { self.u.sample_with_gradient(p.x, p.y) } else { zero_sample() };
+        let w = DVec2::new(rest.value[0] + u.value[0], rest.value[1] + u.value[1]);
+        let j = DMat2::from_cols(
+            DVec2::new(rest.d_ds[0] + u.d_ds[0], rest.d_ds[1] + u.d_ds[1]),
+            DVec2::new(rest.d_dt[0] + u.d_dt[0], rest.d_dt[1] + u.d_dt[1]),
+        );
+        (rest, u, w, j)
+    }
+
+    /// Solves (s, t) + w(s, t) = y (w = rest in-plane offset, plus u when `with_u`).
+    fn solve_in_plane(&self, y: DVec2, with_u: bool) -> InPlane {
+        let moves = if with_u { self.in_plane } else { self.rest.rest_in_plane };
+        if !moves {
+            let u = if with_u { self.u.sample_with_gradient(y.x, y.y) } else { zero_sample() };
+            return InPlane { p: y, rest: self.rest.rest_sample(y.x, y.y), u, residual: 0.0, iterations: 0 };
+        }
+        let size = self.rest.size();
+        let tol = SOLVE_TOLERANCE * size;
+        let l = if with_u { self.convergence.lipschitz_bound } else { self.rest.rest_slopes.in_plane_norm() };
+        let q = if l < 1.0 { l.max(0.5) } else { 1.0 };
+        // Start from one fixed-point step off y (where w(y) = 0, y itself is the solution
+        // and its evaluation is reused).
+        let e0 = self.eval(y, with_u);
+        let mut p = y - e0.2;
+        let (mut rest, mut u, w, mut j) = if p == y { e0 } else { self.eval(p, with_u) };
+        let mut g = p + w - y;
+        let mut gn = g.length();
+        let mut iterations = 1;
+        while gn > tol && iterations < MAX_ITERATIONS && gn.is_finite() {
+            iterations += 1;
+            let jac = DMat2::IDENTITY + j;
+            let det = jac.determinant();
+            let newton = (det.is_finite() && det.abs() > 1e-300).then(|| -(jac.inverse() * g));
+            let mut next = None;
+            if let Some(step) = newton {
+                let pn = p + step;
+                let e = self.eval(pn, with_u);
+                let g2 = pn + e.2 - y;
+                if g2.length() <= q * gn && g2.length() < gn {
+                    next = Some((pn, e, g2));
+                }
+            }
+            if next.is_none() {
+                // The contraction step p ← y − w(p) = p − g.
+                let pf = p - g;
+                let e = self.eval(pf, with_u);
+                let g2 = pf + e.2 - y;
+                if g2.length() < gn {
+                    next = Some((pf, e, g2));
+                }
+            }
+            if next.is_none() {
+                if let Some(step) = newton {
+                    let mut lambda = 0.5;
+                    for _ in 0..MAX_HALVINGS {
+                        let pd = p + step * lambda;
+                        let e = self.eval(pd, with_u);
+                        let g2 = pd + e.2 - y;
+                        if g2.length() < gn {
+                            next = Some((pd, e, g2));
+                            break;
+                        }
+                        lambda *= 0.5;
+                    }
+                }
+            }
+            let Some((pn, e, g2)) = next else { break };
+            p = pn;
+            (rest, u, _, j) = e;
+            g = g2;
+            gn = g.length();
+        }
+        if !self.rest.rest_in_plane {
+            rest = self.rest.rest_sample(p.x, p.y);
+        }
+        InPlane { p, rest, u, residual: if gn.is_finite() { gn } else { f64::INFINITY }, iterations }
+    }
+
+    /// Maps world point `x` (see the module docs for the classification).
+    pub fn map_point(&self, x: DVec3) -> SampleMap {
+        if !x.is_finite() {
+            return SampleMap::Unresolved;
+        }
+        let sheet = &self.rest.sheet;
+        let band = sheet.band_m;
+        let ab = self.rest.frame.sheet_of(x);
+        let y = DVec2::new(ab.x, ab.y);
+        let sol = self.solve_in_plane(y, true);
+        if sol.residual > RESIDUAL_TOLERANCE * self.rest.size() {
+            return SampleMap::Unresolved;
+        }
+        let (s, t) = (sol.p.x, sol.p.y);
+        if self.rest.inside(s, t) {
+            let c = ab.z - sol.rest.value[2] - sol.u.value[2];
+            if c.abs() <= band {
+                return SampleMap::Fabric(self.fabric_point(&sol, c));
+            }
+        }
+        let rest_sol = if self.rest.rest_in_plane {
+            self.solve_in_plane(y, false)
+        } else {
+            // The rest sheet does not move in-plane: its material point is y itself.
+            let rest = if sol.p == y { sol.rest } else { self.rest.rest_sample(y.x, y.y) };
+            InPlane { p: y, rest, u: zero_sample(), residual: 0.0, iterations: 0 }
+        };
+        if rest_sol.residual <= RESIDUAL_TOLERANCE * self.rest.size()
+            && self.rest.inside(rest_sol.p.x, rest_sol.p.y)
+            && (ab.z - rest_sol.rest.value[2]).abs() <= band
+        {
+            return SampleMap::Vacated;
+        }
+        SampleMap::Static
+    }
+
+    fn fabric_point(&self, sol: &InPlane, c: f64) -> FabricPoint {
+        let u = &sol.u;
+        let u_sheet = DVec3::from_array(u.value);
+        let has_gradient = u.d_ds.iter().chain(&u.d_dt).any(|v| *v != 0.0);
+        let gradient = if has_gradient {
+            // ∂u/∂(A, B) = ∂u/∂(s, t) · ∂(s, t)/∂(A, B), A, B the canonical in-plane
+            // coordinates (s, t) + r_in(s, t).
+            let du_ds = DVec3::from_array(u.d_ds);
+            let du_dt = DVec3::from_array(u.d_dt);
+            let (du_da, du_db) = if self.rest.rest_in_plane {
+                let r = &sol.rest;
+                let k =
+                    DMat2::from_cols(DVec2::new(1.0 + r.d_ds[0], r.d_ds[1]), DVec2::new(r.d_dt[0], 1.0 + r.d_dt[1]))
+                        .inverse();
+                (du_ds * k.x_axis.x + du_dt * k.x_axis.y, du_ds * k.y_axis.x + du_dt * k.y_axis.y)
+            } else {
+                (du_ds, du_dt)
+            };
+            let f_sheet = DMat3::from_cols(DVec3::X + du_da, DVec3::Y + du_db, DVec3::Z);
+            self.rest.frame.matrix_to_world(f_sheet)
+        } else {
+            DMat3::IDENTITY
+        };
+        let displacement_world = if u_sheet == DVec3::ZERO { DVec3::ZERO } else { self.rest.frame.q * u_sheet };
+        FabricPoint {
+            material: [sol.p.x, sol.p.y],
+            normal_offset: c,
+            displacement_world,
+            gradient,
+            residual_m: sol.residual,
+            iterations: sol.iterations,
+        }
+    }
+
+    /// Visits world boxes (min, max corners) that together cover the deformed band and the
+    /// rest band, each from one patch of material coordinates no larger than `patch_m`
+    /// on a side. Conservative: the field's value over a patch is bounded by its value at
+    /// the patch centre ± the slope bounds × the half-size.
+    pub fn cover_bands(&self, patch_m: f64, mut visit: impl FnMut(DVec3, DVec3)) {
+        let sheet = &self.rest.sheet;
+        let m = self.rest.edge_margin();
+        let band = sheet.band_m;
+        let (w, h) = (sheet.width_m + 2.0 * m, sheet.height_m + 2.0 * m);
+        let patch = if patch_m.is_finite() && patch_m > 0.0 { patch_m } else { w.max(h) };
+        let ns = ((w / patch).ceil() as usize).clamp(1, 4096);
+        let nt = ((h / patch).ceil() as usize).clamp(1, 4096);
+        let (hs, ht) = (0.5 * w / ns as f64, 0.5 * h / nt as f64);
+        let rest_slopes = self.rest.rest_slopes;
+        for jt in 0..nt {
+            let tc = -m + (2 * jt + 1) as f64 * ht;
+            for is in 0..ns {
+                let sc = -m + (2 * is + 1) as f64 * hs;
+                let r = self.rest.rest_sample(sc, tc).value;
+                let u = self.u.sample(sc, tc);
+                for (off, sl) in [(r, rest_slopes), (std::array::from_fn(|c| r[c] + u[c]), self.slopes)] {
+                    let rho: [f64; 3] = std::array::from_fn(|c| sl.d_ds[c] * hs + sl.d_dt[c] * ht);
+                    let lo = DVec3::new(sc - hs + off[0] - rho[0], tc - ht + off[1] - rho[1], off[2] - rho[2] - band);
+                    let hi = DVec3::new(sc + hs + off[0] + rho[0], tc + ht + off[1] + rho[1], off[2] + rho[2] + band);
+                    let (mut wmin, mut wmax) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+                    for k in 0..8 {
+                        let p = DVec3::new(
+                            if k & 1 == 0 { lo.x } else { hi.x },
+                            if k & 2 == 0 { lo.y } else { hi.y },
+                            if k & 4 == 0 { lo.z } else { hi.z },
+                        );
+                        let q = self.rest.frame.world_of(p);
+                        wmin = wmin.min(q);
+                        wmax = wmax.max(q);
+                    }
+                    visit(wmin, wmax);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,33 @@
+//! Deformed rendering (DESIGN §4): a trained model of the fabric at rest shown deformed
+//! by a displacement field u(s, t) on the sheet.
+//!
+//! - [`canonical_map`]: the band |c| ≤ `band_m` around the rest sheet moves with its
+//!   mid-surface point, canonical X = P(s, t) + c·n̂ ↦ world x = X + u(s, t). The exact
+//!   inverse solves the in-plane equation (s, t) + w(s, t) = (a, b) by safeguarded Newton
+//!   with the fixed-point fallback (a contraction whenever ‖∇w‖ < 1, which is checked and
+//!   reported), then reads c off the normal coordinate; the residual is ≤ 1e-6 of the
+//!   sheet size. The rest band the fabric left is empty; everything else maps by the
+//!   identity. F = I + ∇u gives view directions (Rᵀ d, R from F = R S) and normals (F⁻ᵀ).
+//! - [`polar`]: a robust 3×3 polar decomposition (R orthonormal with det +1 for every
+//!   finite F, singular and inverted ones included).
+//! - [`sampler`]: world-space ray marching with the canonical occupancy grid, exact under
+//!   deformation (cells that may meet either band are mapped sample by sample).
+//!
+//! Rendering itself is [`crate::NerfModel::render_deformed`] (and
+//! [`crate::NerfModel::render_state`] for a [`selvedge_types::DeformationState`]), next to
+//! the static renderer in [`crate::render`]. Volume rendering keeps the world step δ: the
+//! band's thickness along n̂ is preserved by the map, so an opaque sheet stays opaque.
+
+pub mod canonical_map;
+pub mod polar;
+pub mod sampler;
+
+pub use canonical_map::{
+    check_finite, DeformError, FabricPoint, InPlaneConvergence, RestSheet, SampleMap, SheetDeformation, SlopeBounds,
+    RESIDUAL_TOLERANCE,
+};
+pub use polar::{polar_decomposition, Polar};
+pub use sampler::{canonical_dir, DeformedSampler, MapStats};
+
+#[cfg(test)]
+pub(crate) mod tests;

@@ -1,0 +1,205 @@
+//! Ray marching through a deformed scene with the canonical occupancy grid.
+//!
+//! Rays march in world space on the same fixed lattice as [`crate::sampler::march`]. The
+//! grid's cells that may meet the deformed band or the rest band (conservatively, from
+//! [`SheetDeformation::cover_bands`]) are marked once per deformation. Outside marked
+//! cells the map is the identity, so the canonical occupancy applies as it is: occupied
+//! cells are sampled, empty ones skipped in one jump. Inside marked cells every lattice
+//! point is mapped: fabric points are kept where the canonical occupancy at their
+//! canonical point is set (with their deformation gradient, so the colour pass can turn
+//! the view direction by Rᵀ; see [`canonical_dir`]), vacated points are dropped (empty),
+//! and static points are tested at themselves. So skipping stays exact under deformation:
+//! a sample is dropped only where its canonical point is in an empty cell.
+
+use glam::{DMat3, DVec3, Vec3};
+
+use super::canonical_map::{SampleMap, SheetDeformation};
+use super::polar::polar_decomposition;
+use crate::camera::Ray;
+use crate::occupancy::OccupancyGrid;
+use crate::sampler::{MarchParams, RaySample};
+
+/// The view direction the colour network sees for `sample`: Rᵀ·dir with R the polar
+/// rotation of its deformation gradient, or `dir` itself (bit for bit) without one.
+pub fn canonical_dir(sample: &RaySample, gradients: &[DMat3]) -> Vec3 {
+    match gradients.get(sample.gradient as usize) {
+        Some(&f) => match polar_decomposition(f) {
+            Some(p) => (p.rotation.transpose() * sample.dir.as_dvec3()).as_vec3(),
+            None => sample.dir,
+        },
+        None => sample.dir,
+    }
+}
+
+/// Counts of how the samples in marked cells were mapped.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct MapStats {
+    /// Lattice points that went through the map.
+    pub mapped: u64,
+    /// ... of which on the moving fabric band.
+    pub fabric: u64,
+    /// ... of which in the vacated rest band (empty).
+    pub vacated: u64,
+    /// ... of which outside both bands (identity).
+    pub static_points: u64,
+    /// ... of which unresolved (in-plane solve above tolerance; treated as empty).
+    pub unresolved: u64,
+    /// Largest in-plane residual of a fabric point, metres.
+    pub max_residual_m: f64,
+    /// Most solve iterations of a fabric point.
+    pub max_iterations: u32,
+}
+
+impl MapStats {
+    /// Adds another tally into this one.
+    pub fn merge(&mut self, o: &MapStats) {
+        self.mapped += o.mapped;
+        self.fabric += o.fabric;
+        self.vacated += o.vacated;
+        self.static_points += o.static_points;
+        self.unresolved += o.unresolved;
+        self.max_residual_m = self.max_residual_m.max(o.max_residual_m);
+        self.max_iterations = self.max_iterations.max(o.max_iterations);
+    }
+}
+
+/// A deformation prepared for marching against one canonical occupancy grid.
+#[derive(Debug, Clone)]
+pub struct DeformedSampler<'a> {
+    map: &'a SheetDeformation<'a>,
+    grid: &'a OccupancyGrid,
+    mask: Vec<u64>,
+    marked: usize,
+}
+
+impl<'a> DeformedSampler<'a> {
+    /// Marks the cells of `grid` that may meet either band of `map`.
+    pub fn new(map: &'a SheetDeformation<'a>, grid: &'a OccupancyGrid) -> Self {
+        let n = grid.len();
+        let mut mask = vec![0u64; n.div_ceil(64)];
+        let cell = f64::from(grid.cell_size());
+        let lo = grid.aabb().min.as_dvec3();
+        let res = grid.resolution();
+        // Slack for the f32 rounding of sample points and of their cell lookups.
+        let extent = f64::from(grid.aabb().size().max_element());
+        let pad = 1e-3 * cell + 1e-6 * (lo.abs().max_element() + extent);
+        map.cover_bands(0.5 * cell, |bmin, bmax| {
+            let a = ((bmin - DVec3::splat(pad) - lo) / cell).floor();
+            let b = ((bmax + DVec3::splat(pad) - lo) / cell).floor();
+            let mut from = [0u32; 3];
+            let mut to = [0u32; 3];
+            for k in 0..3 {
+                let top = f64::from(res[k]) - 1.0;
+                if !(b[k] >= 0.0 && a[k] <= top) {
+                    return;
+                }
+                from[k] = a[k].max(0.0) as u32;
+                to[k] = b[k].min(top) as u32;
+            }
+            for z in from[2]..=to[2] {
+                for y in from[1]..=to[1] {
+                    for x in from[0]..=to[0] {
+                        let i = grid.index([x, y, z]);
+                        mask[i >> 6] |= 1u64 << (i & 63);
+                    }
+                }
+            }
+        });
+        let marked = mask.iter().map(|w| w.count_ones() as usize).sum();
+        DeformedSampler { map, grid, mask, marked }
+    }
+
+    /// The deformation.
+    pub fn map(&self) -> &'a SheetDeformation<'a> {
+        self.map
+    }
+
+    /// The canonical occupancy grid.
+    pub fn grid(&self) -> &'a OccupancyGrid {
+        self.grid
+    }
+
+    /// Number of cells whose samples go through the map.
+    pub fn marked_cells(&self) -> usize {
+        self.marked
+    }
+
+    /// Whether cell index `i` may meet a band.
+    #[inline(always)]
+    pub fn is_marked(&self, i: usize) -> bool {
+        (self.mask[i >> 6] >> (i & 63)) & 1 == 1
+    }
+
+    /// Appends the samples of `ray` to `out` (lattice t = (k + jitter)·step as in
+    /// [`crate::sampler::march`]) and the deformation gradients they refer to to
+    /// `gradients`; returns how many samples were added.
+    pub fn march(
+        &self,
+        ray: &Ray,
+        params: MarchParams,
+        jitter: f32,
+        out: &mut Vec<RaySample>,
+        gradients: &mut Vec<DMat3>,
+        stats: &mut MapStats,
+    ) -> usize {
+        let grid = self.grid;
+        let Some((t0, t1)) = grid.aabb().intersect(ray) else {
+            return 0;
+        };
+        let step = params.step;
+        if step.is_nan() || step <= 0.0 || !ray.dir.is_finite() || !ray.origin.is_finite() {
+            return 0;
+        }
+        let inv_dir = Vec3::ONE / ray.dir;
+        let start = out.len();
+        let mut k = (t0 / step - jitter).ceil().max(0.0);
+        loop {
+            let t = (k + jitter) * step;
+            if t > t1 || out.len() - start >= params.max_samples {
+                break;
+            }
+            let p = ray.at(t);
+            let Some(c) = grid.cell_of(p) else {
+                k += 1.0;
+                continue;
+            };
+            let i = grid.index(c);
+            if self.is_marked(i) {
+                stats.mapped += 1;
+                match self.map.map_point(p.as_dvec3()) {
+                    SampleMap::Fabric(f) => {
+                        stats.fabric += 1;
+                        stats.max_residual_m = stats.max_residual_m.max(f.residual_m);
+                        stats.max_iterations = stats.max_iterations.max(f.iterations);
+                        let x = p - f.displacement_world.as_vec3();
+                        if grid.is_occupied(x) {
+                            let mut smp = RaySample::plain(t, x, ray.dir);
+                            if f.gradient != DMat3::IDENTITY {
+                                smp.gradient = gradients.len() as u32;
+                                gradients.push(f.gradient);
+                            }
+                            out.push(smp);
+                        }
+                    }
+                    SampleMap::Vacated => stats.vacated += 1,
+                    SampleMap::Static => {
+                        stats.static_points += 1;
+                        if grid.is_occupied_index(i) {
+                            out.push(RaySample::plain(t, p, ray.dir));
+                        }
+                    }
+                    SampleMap::Unresolved => stats.unresolved += 1,
+                }
+                k += 1.0;
+            } else if grid.is_occupied_index(i) {
+                out.push(RaySample::plain(t, p, ray.dir));
+                k += 1.0;
+            } else {
+                let t_exit = grid.exit_distance(c, ray.origin, inv_dir);
+                let k_next = (t_exit / step - jitter).ceil();
+                k = if k_next > k { k_next } else { k + 1.0 };
+            }
+        }
+        out.len() - start
+    }
+}

@@ -1,0 +1,160 @@
+//! Deformed rendering through the real binary: a small tapestry pressed 6 cm, trained on
+//! the rest pose, rendered with `--displacement` and scored against the generator's exact
+//! ground truth of the pressed sheet. Rendering the same views without the field must be
+//! clearly worse where the press changed the picture, so the test shows that the
+//! deformation is what matches.
+
+use selvedge_core::rgba::RgbaImage;
+use std::path::Path;
+use std::process::Command;
+
+fn selvedge(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_selvedge")).args(args).output().expect("run selvedge");
+    assert!(out.status.success(), "selvedge {} failed:\n{}", args.join(" "), String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn failure(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_selvedge")).args(args).output().expect("run selvedge");
+    assert!(!out.status.success(), "selvedge {} should fail", args.join(" "));
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+fn composite(p: &Path) -> Vec<f32> {
+    RgbaImage::load_png(p).unwrap_or_else(|e| panic!("{e}")).composite([1.0; 3])
+}
+
+/// PSNR of `pred` against the deformed ground truth over the pixels where the deformed
+/// and the rest ground truth differ by more than 0.03 in some channel (on white), summed
+/// over the views of the split; and how many pixels that is.
+fn psnr_where_the_press_shows(scene: &Path, pred: &Path, views: usize) -> (f64, usize) {
+    let (mut se, mut n) = (0.0f64, 0usize);
+    for k in 0..views {
+        let name = format!("r_{k:03}.png");
+        let rest = composite(&scene.join("test").join(&name));
+        let truth = composite(&scene.join("deformed_test").join(&name));
+        let p = composite(&pred.join(&name));
+        for i in 0..truth.len() / 3 {
+            let px = 3 * i..3 * i + 3;
+            if rest[px.clone()].iter().zip(&truth[px.clone()]).any(|(a, b)| (a - b).abs() > 0.03) {
+                se += px.map(|c| f64::from(p[c] - truth[c]).powi(2)).sum::<f64>();
+                n += 1;
+            }
+        }
+    }
+    (10.0 * (3.0 * n as f64 / se.max(1e-12)).log10(), n)
+}
+
+fn eval(scene: &Path, split: &str, pred: &Path) -> (f64, f64) {
+    let v: serde_json::Value =
+        serde_json::from_str(&selvedge(&["eval", "--data", s(scene), "--split", split, "--pred", s(pred), "--json"]))
+            .expect("eval JSON");
+    (v["psnr_db"].as_f64().expect("psnr_db"), v["ssim"].as_f64().expect("ssim"))
+}
+
+#[test]
+fn pressed_tapestry_matches_its_ground_truth() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let scene = dir.path().join("scene");
+    let model = dir.path().join("m.safetensors");
+    selvedge(&[
+        "scene",
+        "--preset",
+        "tapestry",
+        "--out",
+        s(&scene),
+        "--res",
+        "96",
+        "--train-views",
+        "16",
+        "--test-views",
+        "3",
+        "--displacement-shape",
+        "press",
+    ]);
+    let field = scene.join("displacement.csv");
+    assert!(field.is_file() && scene.join("transforms_deformed_test.json").is_file());
+    selvedge(&["train", "--data", s(&scene), "--out", s(&model), "--steps", "300", "--json"]);
+
+    let deformed = dir.path().join("deformed");
+    let out = selvedge(&[
+        "render",
+        "--model",
+        s(&model),
+        "--data",
+        s(&scene),
+        "--split",
+        "deformed_test",
+        "--out",
+        s(&deformed),
+        "--displacement",
+        s(&field),
+        "--json",
+    ]);
+    let summary: serde_json::Value = serde_json::from_str(out.lines().last().expect("summary")).expect("JSON");
+    let d = &summary["deformed"];
+    assert_eq!(d["contraction"], true, "{summary}");
+    assert_eq!(d["samples"]["unresolved"], 0, "{summary}");
+    assert!(d["samples"]["vacated"].as_u64().is_some_and(|v| v > 0), "{summary}");
+    assert!(d["samples"]["max_residual_m"].as_f64().is_some_and(|r| r <= 1.4e-6), "{summary}");
+
+    let still = dir.path().join("still");
+    selvedge(&["render", "--model", s(&model), "--data", s(&scene), "--split", "deformed_test", "--out", s(&still)]);
+    let (p_def, ssim_def) = eval(&scene, "deformed_test", &deformed);
+    let (p_still, _) = eval(&scene, "deformed_test", &still);
+    // Measured 29.4–29.9 dB per view (the model itself: ≈ 29.6 dB on the rest test views).
+    assert!(p_def >= 27.0, "deformed render {p_def:.2} dB against the pressed ground truth");
+    assert!(ssim_def >= 0.85, "deformed SSIM {ssim_def:.3}");
+    assert!(p_def > p_still + 0.25, "whole views: with the field {p_def:.2} dB, without {p_still:.2} dB");
+    // Where the press changed the picture (measured: ≈ 23 dB with the field, ≈ 20 dB
+    // without, the rest ground truth itself ≈ 19.5 dB).
+    let (m_def, n) = psnr_where_the_press_shows(&scene, &deformed, 3);
+    let (m_still, _) = psnr_where_the_press_shows(&scene, &still, 3);
+    eprintln!(
+        "deformed_test: {p_def:.2} dB / SSIM {ssim_def:.4} with the field, {p_still:.2} dB without; \
+         where the press shows ({n} px): {m_def:.2} dB with, {m_still:.2} dB without"
+    );
+    assert!(n > 300, "the press must show in the ground truth ({n} pixels changed)");
+    assert!(m_def >= m_still + 2.0, "where the press shows: with the field {m_def:.2} dB, without {m_still:.2} dB");
+
+    // Errors name the file at fault.
+    let bare = dir.path().join("bare");
+    std::fs::create_dir_all(&bare).expect("mkdir");
+    let transforms = "transforms_deformed_test.json";
+    std::fs::copy(scene.join(transforms), bare.join(transforms)).expect("copy");
+    let e = failure(&[
+        "render",
+        "--model",
+        s(&model),
+        "--data",
+        s(&bare),
+        "--split",
+        "deformed_test",
+        "--out",
+        s(&dir.path().join("o")),
+        "--displacement",
+        s(&field),
+    ]);
+    assert!(e.contains("scene.toml"), "{e}");
+    let narrow = dir.path().join("narrow.csv");
+    std::fs::write(&narrow, "s_m,t_m,u_s_m,u_t_m,u_n_m\n0,0,0,0,0\n0.5,0,0,0,0\n0,1.4,0,0,0\n0.5,1.4,0,0,0\n")
+        .expect("write");
+    let e = failure(&[
+        "render",
+        "--model",
+        s(&model),
+        "--data",
+        s(&scene),
+        "--split",
+        "deformed_test",
+        "--out",
+        s(&dir.path().join("o")),
+        "--displacement",
+        s(&narrow),
+    ]);
+    assert!(e.contains("narrow.csv") && e.contains("width"), "{e}");
+}
