@@ -10,9 +10,12 @@
 //! S(f) ∝ 1 / (1 + 70.8 (f L / U₀)²)^{5/6} (length scale L = 1 m, indoors) and phases
 //! from the seed, so a run is reproducible.
 //!
-//! Levels are indoor breezes at which linear theory holds for a hanging textile
-//! (ρ_air = 1.2 kg/m³, C_d = 1.2 for a plate normal to the flow, a = 0.5):
-//! low U₀ = 0.3 m/s, I = 0.2; medium U₀ = 0.6 m/s, I = 0.3; high U₀ = 1.0 m/s, I = 0.4.
+//! Levels are indoor air movements (ρ_air = 1.2 kg/m³, C_d = 1.2 for a plate normal to
+//! the flow, a = 0.5): galleries keep air speeds around 0.1–0.3 m/s, and a hanging
+//! textile is a pendulum of period ~2 s that gusts drive near resonance, so even these
+//! swing a 1.4 m wool tapestry by centimetres (about 2, 8 and 20 cm peak over 20 s for low,
+//! medium, high at ζ = 0.03) — where linear theory still holds:
+//! low U₀ = 0.15 m/s, I = 0.2; medium U₀ = 0.25 m/s, I = 0.3; high U₀ = 0.33 m/s, I = 0.4.
 
 use rand::{Rng, SeedableRng};
 
@@ -33,11 +36,11 @@ const COMPONENTS: usize = 24;
 /// How hard the wind blows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WindLevel {
-    /// A draught: 0.3 m/s, 20 % turbulence.
+    /// Still gallery air: 0.15 m/s, 20 % turbulence.
     Low,
-    /// A breeze: 0.6 m/s, 30 % turbulence.
+    /// A noticeable draught: 0.25 m/s, 30 % turbulence.
     Medium,
-    /// A gusty breeze: 1.0 m/s, 40 % turbulence.
+    /// A strong draught (an open door): 0.33 m/s, 40 % turbulence.
     High,
 }
 
@@ -45,9 +48,9 @@ impl WindLevel {
     /// Mean speed U₀ (m/s) and turbulence intensity I.
     pub fn speed_and_intensity(self) -> (f64, f64) {
         match self {
-            WindLevel::Low => (0.3, 0.2),
-            WindLevel::Medium => (0.6, 0.3),
-            WindLevel::High => (1.0, 0.4),
+            WindLevel::Low => (0.15, 0.2),
+            WindLevel::Medium => (0.25, 0.3),
+            WindLevel::High => (0.33, 0.4),
         }
     }
 
