@@ -3,7 +3,9 @@
 //! `press` (6 cm) and `wind` (4 cm) shapes' `deformed_test` splits, trains S seconds
 //! (default 300) in release through the binary, renders each deformed split with
 //! `--displacement` (and once without, for contrast), scores every render with
-//! `selvedge eval`, and prints a Markdown table.
+//! `selvedge eval`, and prints a Markdown table. Two more fields come from the physics
+//! itself: a fingertip press solved with `physics solve --depth-m 0.06` and the
+//! largest-swing frame of 20 s of `physics simulate --wind high`.
 
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
@@ -62,6 +64,87 @@ pub(crate) fn bench_deform(root: &Path, args: &[String]) -> Result<()> {
             ],
         )?;
     }
+    // Physics-made fields on the same sheet (the press scene's scene.toml).
+    let scene_toml = out.join(SHAPES[0]).join("scene.toml").to_string_lossy().into_owned();
+    let load = p("press_load.toml");
+    std::fs::write(&load, "[[point]]\nat_m = [0.5, 0.7]\nforce_n = [0.0, 0.0, -1.0]\nradius_m = 0.01\n")?;
+    let press_field = p("press_solver.csv");
+    run(
+        root,
+        bin,
+        &[
+            "physics",
+            "solve",
+            "--scene",
+            &scene_toml,
+            "--load",
+            &load,
+            "--depth-m",
+            "0.06",
+            "--mesh",
+            "64",
+            "--out",
+            &press_field,
+        ],
+    )?;
+    let index = output(
+        root,
+        bin,
+        &[
+            "physics",
+            "simulate",
+            "--scene",
+            &scene_toml,
+            "--wind",
+            "high",
+            "--seconds",
+            "20",
+            "--fps",
+            "5",
+            "--out",
+            &p("wind_sim"),
+            "--json",
+        ],
+    )?;
+    let index: serde_json::Value = serde_json::from_str(last_line(&index)).context("simulate index")?;
+    let frames = index["frames"].as_array().context("frames in the simulate index")?;
+    let peak = frames
+        .iter()
+        .max_by(|a, b| {
+            a["max_abs_u_n_m"].as_f64().unwrap_or(0.0).total_cmp(&b["max_abs_u_n_m"].as_f64().unwrap_or(0.0))
+        })
+        .context("no frames")?;
+    let wind_field =
+        out.join("wind_sim").join(peak["file"].as_str().context("frame file")?).to_string_lossy().into_owned();
+    println!(
+        "## physics fields\npress: 6 cm deep (solver); wind: frame at {:.1} s, max |u_n| {:.3} m\n",
+        peak["time_s"].as_f64().unwrap_or(0.0),
+        peak["max_abs_u_n_m"].as_f64().unwrap_or(0.0)
+    );
+    let physics_fields = [("press-solver", press_field.clone()), ("wind-solver", wind_field.clone())];
+    for (name, field) in &physics_fields {
+        run(
+            root,
+            bin,
+            &[
+                "scene",
+                "--preset",
+                "tapestry",
+                "--out",
+                &p(name),
+                "--res",
+                "256",
+                "--train-views",
+                "0",
+                "--test-views",
+                "12",
+                "--seed",
+                "0",
+                "--displacement",
+                field,
+            ],
+        )?;
+    }
     let data = p(SHAPES[0]);
     let model = p("model.safetensors");
     let train = output(root, bin, &["train", "--data", &data, "--out", &model, "--seconds", seconds, "--json"])?;
@@ -84,11 +167,16 @@ pub(crate) fn bench_deform(root: &Path, args: &[String]) -> Result<()> {
     let test_spv = json_number(&r, "seconds_per_view")?;
 
     let mut rows = Vec::new();
-    for shape in SHAPES {
+    let mut cases: Vec<(String, String)> = SHAPES
+        .iter()
+        .map(|s| (s.to_string(), out.join(s).join("displacement.csv").to_string_lossy().into_owned()))
+        .collect();
+    cases.extend(physics_fields.iter().map(|(n, f)| (n.to_string(), f.clone())));
+    for (shape, field) in &cases {
+        let (shape, field) = (shape.as_str(), field.as_str());
         let d = p(shape);
-        let field = out.join(shape).join("displacement.csv").to_string_lossy().into_owned();
         let pred = p(&format!("pred_{shape}"));
-        let summary = render(&d, "deformed_test", &pred, Some(&field))?;
+        let summary = render(&d, "deformed_test", &pred, Some(field))?;
         println!("## render {shape} (summary)\n```\n{summary}\n```");
         let (dp, ds) = eval(&d, "deformed_test", &pred)?;
         let still = p(&format!("pred_{shape}_without_field"));
