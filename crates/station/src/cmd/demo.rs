@@ -1,5 +1,7 @@
 //! `selvedge demo`: the main job on the built-in default — generate the tapestry, train,
-//! render its test views and print PSNR/SSIM.
+//! render its test views and print PSNR/SSIM; then press the fabric 6 cm deep with the
+//! sheet solver and score the deformed render against the generator's exact ground
+//! truth of the pressed sheet.
 
 use anyhow::Result;
 use clap::Args;
@@ -27,7 +29,10 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let scene = a.out.join("scene");
     let model = a.out.join("model.safetensors");
     let pred = a.out.join("test_renders");
-    eprintln!("[1/4] generating the tapestry scene in {}", scene.display());
+    let press = a.out.join("press.csv");
+    let pressed = a.out.join("pressed");
+    let pressed_pred = a.out.join("pressed_renders");
+    eprintln!("[1/6] generating the tapestry scene in {}", scene.display());
     super::scene::run(super::scene::SceneArgs {
         preset: "tapestry".into(),
         out: scene.clone(),
@@ -39,7 +44,20 @@ pub fn run(a: DemoArgs) -> Result<()> {
         displacement_shape: None,
         json: false,
     })?;
-    eprintln!("[2/4] training for {} s", a.seconds);
+    eprintln!("[2/6] pressing the sheet 6 cm deep at its centre (sheet solver) and rendering the ground truth");
+    super::physics::solve_press(&scene.join("scene.toml"), [0.5, 0.7], 0.06, &press)?;
+    super::scene::run(super::scene::SceneArgs {
+        preset: "tapestry".into(),
+        out: pressed.clone(),
+        res: a.res,
+        train_views: 0,
+        test_views: 12,
+        seed: a.seed,
+        displacement: Some(press.clone()),
+        displacement_shape: None,
+        json: false,
+    })?;
+    eprintln!("[3/6] training for {} s", a.seconds);
     super::train::run(super::train::TrainArgs {
         data: scene.clone(),
         out: model.clone(),
@@ -50,20 +68,36 @@ pub fn run(a: DemoArgs) -> Result<()> {
         eval_every: 30.0,
         json: false,
     })?;
-    eprintln!("[3/4] rendering the test views to {}", pred.display());
+    eprintln!("[4/6] rendering the test views to {}", pred.display());
     super::render::run(super::render::RenderArgs {
-        model,
+        model: model.clone(),
         data: scene.clone(),
         split: "test".into(),
         out: pred.clone(),
         displacement: None,
         json: false,
     })?;
-    eprintln!("[4/4] scoring against the generator's ground truth");
+    eprintln!("[5/6] scoring against the generator's ground truth");
     super::eval::run(super::eval::EvalArgs {
         data: scene,
         split: "test".into(),
         pred,
+        background: "white".into(),
+        json: false,
+    })?;
+    eprintln!("[6/6] rendering the pressed tapestry (--displacement) and scoring it against the pressed ground truth");
+    super::render::run(super::render::RenderArgs {
+        model,
+        data: pressed.clone(),
+        split: "deformed_test".into(),
+        out: pressed_pred.clone(),
+        displacement: Some(press),
+        json: false,
+    })?;
+    super::eval::run(super::eval::EvalArgs {
+        data: pressed,
+        split: "deformed_test".into(),
+        pred: pressed_pred,
         background: "white".into(),
         json: false,
     })?;

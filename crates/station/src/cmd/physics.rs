@@ -220,6 +220,22 @@ fn load_case(path: &Path) -> Result<(LoadCase, Vec<[f64; 2]>)> {
     Ok((LoadCase::from_spec(&spec), points))
 }
 
+/// A fingertip press (1 cm contact) at `at_m` on `scene`'s sheet, scaled to `depth_m`,
+/// solved on the default mesh and written to `out` (what `demo` shows the visitor's press with).
+pub fn solve_press(scene: &Path, at_m: [f64; 2], depth_m: f64, out: &Path) -> Result<SolveSummary> {
+    let dir = out.parent().unwrap_or_else(|| Path::new("."));
+    let load = dir.join("press_load.toml");
+    let text = format!("[[point]]\nat_m = [{}, {}]\nforce_n = [0.0, 0.0, -1.0]\nradius_m = 0.01\n", at_m[0], at_m[1]);
+    std::fs::write(&load, text).with_context(|| format!("writing {}", load.display()))?;
+    solve(SolveArgs {
+        sheet: SheetArgs { scene: scene.to_path_buf(), mesh: DEFAULT_MESH, materials: None },
+        load,
+        out: out.to_path_buf(),
+        depth_m: Some(depth_m),
+        json: false,
+    })
+}
+
 fn solve(a: SolveArgs) -> Result<SolveSummary> {
     let clock = MonotonicClock::new();
     let t0 = clock.now();
