@@ -82,23 +82,12 @@ impl LoadCase {
         let body =
             [rho * self.gravity_change[0], rho * self.gravity_change[1], rho * self.gravity_change[2] + self.pressure];
         if body.iter().any(|&b| b != 0.0 && b.is_finite()) {
-            let (x, w) = gauss4();
-            for ej in 0..mesh.cells[1] {
-                for ei in 0..mesh.cells[0] {
-                    let (o, h) = mesh.element(ei, ej);
-                    for gy in 0..4 {
-                        for gx in 0..4 {
-                            let s = o[0] + x[gx] * h[0];
-                            let t = o[1] + x[gy] * h[1];
-                            let wa = w[gx] * w[gy] * h[0] * h[1];
-                            let sh = mesh.shape(s, t);
-                            for k in 0..16 {
-                                for comp in 0..3 {
-                                    if body[comp].is_finite() {
-                                        c[comp][sh.dofs[k]] += wa * body[comp] * sh.n[k];
-                                    }
-                                }
-                            }
+            for ([s, t], wa) in mesh.quadrature() {
+                let sh = mesh.shape(s, t);
+                for k in 0..16 {
+                    for comp in 0..3 {
+                        if body[comp].is_finite() {
+                            c[comp][sh.dofs[k]] += wa * body[comp] * sh.n[k];
                         }
                     }
                 }

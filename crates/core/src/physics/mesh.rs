@@ -219,6 +219,23 @@ impl SheetMesh {
     }
 }
 
+impl SheetMesh {
+    /// Every Gauss point of the sheet (4 × 4 per element) with its weight (area
+    /// included): `∫ f dA ≈ Σ w f(p)`, exact for bicubic integrands on each element.
+    pub fn quadrature(&self) -> impl Iterator<Item = ([f64; 2], f64)> + '_ {
+        let (x, w) = gauss4();
+        (0..self.cells[1]).flat_map(move |ej| {
+            (0..self.cells[0]).flat_map(move |ei| {
+                let (o, h) = self.element(ei, ej);
+                (0..16).map(move |g| {
+                    let (gx, gy) = (g % 4, g / 4);
+                    ([o[0] + x[gx] * h[0], o[1] + x[gy] * h[1]], w[gx] * w[gy] * h[0] * h[1])
+                })
+            })
+        })
+    }
+}
+
 /// Shape functions of one element at one point (see [`SheetMesh::shape`]).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ShapeAt {

@@ -19,7 +19,6 @@
 
 use rand::{Rng, SeedableRng};
 
-use super::mesh::gauss4;
 use super::modes::ModalBasis;
 
 /// Air density, kg/m³.
@@ -125,25 +124,14 @@ impl Wind {
     /// Per mode, the projections ∫ φ_k ψ_j of the three spatial patterns ψ = (1, cos ks, sin ks).
     pub fn modal_patterns(&self, basis: &ModalBasis) -> Vec<[f64; 3]> {
         let mesh = basis.mesh();
-        let (x, w) = gauss4();
         let mut out = vec![[0.0; 3]; basis.len()];
-        for ej in 0..mesh.cells[1] {
-            for ei in 0..mesh.cells[0] {
-                let (o, h) = mesh.element(ei, ej);
-                for gy in 0..4 {
-                    for gx in 0..4 {
-                        let s = o[0] + x[gx] * h[0];
-                        let t = o[1] + x[gy] * h[1];
-                        let wa = w[gx] * w[gy] * h[0] * h[1];
-                        let ks = self.wavenumber * s;
-                        let psi = [1.0, ks.cos(), ks.sin()];
-                        for (k, o) in out.iter_mut().enumerate() {
-                            let phi = basis.shape_at(k, s, t);
-                            for j in 0..3 {
-                                o[j] += wa * phi * psi[j];
-                            }
-                        }
-                    }
+        for ([s, t], wa) in mesh.quadrature() {
+            let ks = self.wavenumber * s;
+            let psi = [1.0, ks.cos(), ks.sin()];
+            for (k, o) in out.iter_mut().enumerate() {
+                let phi = basis.shape_at(k, s, t);
+                for j in 0..3 {
+                    o[j] += wa * phi * psi[j];
                 }
             }
         }
