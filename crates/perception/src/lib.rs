@@ -6,7 +6,8 @@
 //! WitMotion and the Selvedge COBS framing), clock alignment of device time to host time,
 //! the 1 kHz resampler, filters and gesture recognition (DESIGN §5). Most of that arrives in
 //! a later issue; today the crate provides the [`filters`] module with the One Euro filter
-//! and its streaming CSV driver.
+//! and its streaming CSV driver, and [`hid`]: the report-descriptor parser and the
+//! multitouch decoder.
 //!
 //! Layering: this crate must NOT depend on `selvedge-core` (perception records and replays
 //! without a model; the core trains offline without devices). Both may use
@@ -14,6 +15,7 @@
 //! never from `Instant::now`, so replays are deterministic. Nothing a device sends may panic.
 
 pub mod filters;
+pub mod hid;
 
 pub use filters::{OneEuroError, OneEuroFilter, OneEuroParams};
 

@@ -28,6 +28,8 @@ enum Command {
     Eval(cmd::eval::EvalArgs),
     /// Signal filters over CSV streams (One Euro).
     Filter(cmd::filter::FilterArgs),
+    /// HID digitizers: report layout of a recorded device, its reports decoded.
+    Hid(cmd::hid::HidArgs),
     /// The sheet solver: static solves, natural modes, simulation in wind.
     Physics(cmd::physics::PhysicsArgs),
     /// The whole pipeline on the built-in tapestry: scene, train, render, eval.
@@ -46,6 +48,7 @@ fn main() -> ExitCode {
         Command::Render(a) => cmd::render::run(a).map(|_| ()),
         Command::Eval(a) => cmd::eval::run(a).map(|_| ()),
         Command::Filter(a) => cmd::filter::run(a),
+        Command::Hid(a) => cmd::hid::run(a),
         Command::Physics(a) => cmd::physics::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     };
