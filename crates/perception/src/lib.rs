@@ -6,8 +6,8 @@
 //! WitMotion and the Selvedge COBS framing), clock alignment of device time to host time,
 //! the 1 kHz resampler, filters and gesture recognition (DESIGN §5). Most of that arrives in
 //! a later issue; today the crate provides the [`filters`] module with the One Euro filter
-//! and its streaming CSV driver, and [`hid`]: the report-descriptor parser and the
-//! multitouch decoder.
+//! and its streaming CSV driver, [`hid`]: the report-descriptor parser and the
+//! multitouch decoder, and [`serial`]: the WitMotion decoder.
 //!
 //! Layering: this crate must NOT depend on `selvedge-core` (perception records and replays
 //! without a model; the core trains offline without devices). Both may use
@@ -16,6 +16,7 @@
 
 pub mod filters;
 pub mod hid;
+pub mod serial;
 
 pub use filters::{OneEuroError, OneEuroFilter, OneEuroParams};
 

@@ -30,6 +30,8 @@ enum Command {
     Filter(cmd::filter::FilterArgs),
     /// HID digitizers: report layout of a recorded device, its reports decoded.
     Hid(cmd::hid::HidArgs),
+    /// Serial IMUs: a recorded stream decoded packet by packet.
+    Imu(cmd::imu::ImuArgs),
     /// The sheet solver: static solves, natural modes, simulation in wind.
     Physics(cmd::physics::PhysicsArgs),
     /// The whole pipeline on the built-in tapestry: scene, train, render, eval.
@@ -49,6 +51,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => cmd::eval::run(a).map(|_| ()),
         Command::Filter(a) => cmd::filter::run(a),
         Command::Hid(a) => cmd::hid::run(a),
+        Command::Imu(a) => cmd::imu::run(a),
         Command::Physics(a) => cmd::physics::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     };

@@ -4,6 +4,7 @@ pub mod demo;
 pub mod eval;
 pub mod filter;
 pub mod hid;
+pub mod imu;
 pub mod physics;
 pub mod render;
 pub mod scene;

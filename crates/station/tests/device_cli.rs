@@ -1,4 +1,4 @@
-//! `selvedge hid describe | decode` through the binary on the shared Steam Deck recording.
+//! `selvedge hid describe | decode` and `selvedge imu decode` through the binary on the shared fixtures.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -39,4 +39,23 @@ fn describe_and_decode_the_steam_deck() {
     let events = fixture("recordings/gpd-win-mini_touchpad_093a_0255.events.hid");
     let (ok, _, err) = run(&["hid", "decode", events.to_str().expect("utf-8")]);
     assert!(!ok && err.contains("gpd-win-mini") && err.contains("--descriptor"), "{err}");
+}
+
+#[test]
+fn imu_decode_of_the_witmotion_log() {
+    let p =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/imu/witmotion_wt901sd_example.bin");
+    assert!(p.is_file(), "{} is missing: the shared fixtures must sit beside the checkout", p.display());
+    let (ok, out, err) = run(&["imu", "decode", "--protocol", "witmotion", p.to_str().expect("utf-8"), "--json"]);
+    assert!(ok, "{err}");
+    let last: serde_json::Value = serde_json::from_str(out.lines().last().expect("summary")).expect("JSON");
+    assert_eq!(
+        (last["packets"].as_u64(), last["checksum_errors"].as_u64(), last["bytes_skipped"].as_u64()),
+        (Some(8068), Some(0), Some(0))
+    );
+    assert_eq!(out.lines().count(), 8069);
+    let first: serde_json::Value = serde_json::from_str(out.lines().next().expect("packet")).expect("JSON");
+    assert_eq!(first["type"], "accel");
+    let (ok, _, err) = run(&["imu", "decode", "--protocol", "bno08x", p.to_str().expect("utf-8")]);
+    assert!(!ok && err.contains("bno08x"), "{err}");
 }
