@@ -59,3 +59,48 @@ fn imu_decode_of_the_witmotion_log() {
     let (ok, _, err) = run(&["imu", "decode", "--protocol", "bno08x", p.to_str().expect("utf-8")]);
     assert!(!ok && err.contains("bno08x"), "{err}");
 }
+
+#[test]
+fn imu_ahrs_writes_one_unit_quaternion_per_row() {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/imu/fusion_sensor_data.csv");
+    assert!(p.is_file(), "{} is missing: the shared fixtures must sit beside the checkout", p.display());
+    let dir = tempfile::tempdir().expect("tempdir");
+    for alg in ["madgwick", "mahony"] {
+        let out = dir.path().join(format!("{alg}.csv"));
+        let (ok, _, err) = run(&[
+            "imu",
+            "ahrs",
+            "--csv",
+            p.to_str().expect("utf-8"),
+            "--algorithm",
+            alg,
+            "--rate",
+            "100",
+            "--out",
+            out.to_str().expect("utf-8"),
+        ]);
+        assert!(ok, "{err}");
+        let text = std::fs::read_to_string(&out).expect("output");
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some("time_s,qw,qx,qy,qz"));
+        let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|x| x.parse().expect("number")).collect()).collect();
+        assert_eq!(rows.len(), 13514);
+        for r in &rows {
+            let n: f64 = r[1..].iter().map(|x| x * x).sum();
+            assert!((n - 1.0).abs() < 1e-9);
+        }
+    }
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "t,gx,gy,gz,ax,ay,az\n0,0,0,0,0,0,1\n0.01,0,zero,0,0,0,1\n").expect("write");
+    let (ok, _, err) = run(&[
+        "imu",
+        "ahrs",
+        "--csv",
+        bad.to_str().expect("utf-8"),
+        "--algorithm",
+        "mahony",
+        "--out",
+        dir.path().join("o.csv").to_str().expect("utf-8"),
+    ]);
+    assert!(!ok && err.contains("bad.csv:3") && err.contains("column 3"), "{err}");
+}

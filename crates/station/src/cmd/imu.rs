@@ -21,6 +21,31 @@ pub struct ImuArgs {
 enum ImuCommand {
     /// Decode a serial IMU stream.
     Decode(DecodeArgs),
+    /// Attitude from a CSV of gyro, accelerometer (and magnetometer) samples.
+    Ahrs(AhrsArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+struct AhrsArgs {
+    /// Input CSV: a header line, then time_s, gyro x y z (deg/s), accel x y z (g)
+    /// [, mag x y z (uT)] by position.
+    #[arg(long)]
+    csv: PathBuf,
+    /// madgwick or mahony.
+    #[arg(long)]
+    algorithm: String,
+    /// Fixed sample rate (Hz); else dt from time_s.
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Madgwick: β (default 0.1). Mahony: k_P (default 1.0).
+    #[arg(long)]
+    gain: Option<f64>,
+    /// Mahony: k_I (default 0).
+    #[arg(long, default_value_t = 0.0)]
+    ki: f64,
+    /// Output CSV: time_s,qw,qx,qy,qz (one row per input row).
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -39,6 +64,7 @@ struct DecodeArgs {
 pub fn run(a: ImuArgs) -> Result<()> {
     match a.command {
         ImuCommand::Decode(d) => decode(d),
+        ImuCommand::Ahrs(h) => ahrs(h),
     }
 }
 
@@ -77,5 +103,75 @@ fn decode(a: DecodeArgs) -> Result<()> {
     } else {
         eprintln!("{} packets, {} checksum errors, {} bytes skipped", st.packets, st.checksum_errors, st.bytes_skipped);
     }
+    Ok(())
+}
+
+fn ahrs(a: AhrsArgs) -> Result<()> {
+    use selvedge_perception::filters::ahrs::{Madgwick, Mahony};
+    use std::io::Write;
+    enum Filter {
+        Madgwick(Madgwick),
+        Mahony(Mahony),
+    }
+    let mut filter = match a.algorithm.as_str() {
+        "madgwick" => Filter::Madgwick(Madgwick::new(a.gain.unwrap_or(0.1))),
+        "mahony" => Filter::Mahony(Mahony::new(a.gain.unwrap_or(1.0), a.ki)),
+        other => bail!("--algorithm {other:?}: expected madgwick or mahony"),
+    };
+    if let Some(r) = a.rate {
+        if !(r.is_finite() && r > 0.0) {
+            bail!("--rate {r}: must be positive");
+        }
+    }
+    let text = std::fs::read_to_string(&a.csv).with_context(|| format!("reading {}", a.csv.display()))?;
+    let mut rows: Vec<(usize, Vec<f64>)> = Vec::new();
+    for (n, line) in text.lines().enumerate().skip(1) {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let mut v = Vec::with_capacity(10);
+        for (c, x) in line.split(',').enumerate() {
+            let x: f64 = x.trim().parse().with_context(|| {
+                format!("{}:{}: column {} {:?} is not a number", a.csv.display(), n + 1, c + 1, x.trim())
+            })?;
+            v.push(x);
+        }
+        if v.len() < 7 {
+            bail!(
+                "{}:{}: {} columns; need time, gyro x y z, accel x y z [, mag x y z]",
+                a.csv.display(),
+                n + 1,
+                v.len()
+            );
+        }
+        rows.push((n + 1, v));
+    }
+    let file = std::fs::File::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "time_s,qw,qx,qy,qz")?;
+    for i in 0..rows.len() {
+        let v = &rows[i].1;
+        let dt = match a.rate {
+            Some(r) => 1.0 / r,
+            None if i > 0 => v[0] - rows[i - 1].1[0],
+            None => rows.get(1).map_or(0.0, |n| n.1[0] - v[0]),
+        };
+        let g = [v[1].to_radians(), v[2].to_radians(), v[3].to_radians()];
+        let acc = [v[4], v[5], v[6]];
+        let mag = (v.len() >= 10).then(|| [v[7], v[8], v[9]]);
+        let q = match &mut filter {
+            Filter::Madgwick(f) => {
+                f.update(g, acc, mag, dt);
+                f.quaternion()
+            }
+            Filter::Mahony(f) => {
+                f.update(g, acc, mag, dt);
+                f.quaternion()
+            }
+        };
+        writeln!(w, "{},{},{},{},{}", v[0], q[0], q[1], q[2], q[3])?;
+    }
+    w.flush()?;
+    eprintln!("{} rows to {}", rows.len(), a.out.display());
     Ok(())
 }
