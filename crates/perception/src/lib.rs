@@ -17,6 +17,7 @@
 pub mod filters;
 pub mod hid;
 pub mod serial;
+pub mod time;
 
 pub use filters::{OneEuroError, OneEuroFilter, OneEuroParams};
 
