@@ -104,3 +104,24 @@ fn imu_ahrs_writes_one_unit_quaternion_per_row() {
     ]);
     assert!(!ok && err.contains("bad.csv:3") && err.contains("column 3"), "{err}");
 }
+
+#[test]
+fn imu_decode_of_a_selvedge_capture() {
+    use selvedge_perception::serial::selvedge::encode_frame;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut bytes = vec![0xff, 0x13];
+    for s in 0..10u16 {
+        let data: Vec<u8> = [0.0f32, 0.0, 1.0, 1.5, 0.0, -2.0].iter().flat_map(|v| v.to_le_bytes()).collect();
+        bytes.extend(encode_frame(0x01, s, 1000 * u32::from(s), &data));
+    }
+    let f = dir.path().join("cap.bin");
+    std::fs::write(&f, &bytes).expect("write");
+    let (ok, out, err) = run(&["imu", "decode", "--protocol", "selvedge", f.to_str().expect("utf-8"), "--json"]);
+    assert!(ok, "{err}");
+    let lines: Vec<serde_json::Value> = out.lines().map(|l| serde_json::from_str(l).expect("JSON")).collect();
+    assert_eq!(lines.len(), 11);
+    assert_eq!(lines[3]["seq"], 3);
+    assert_eq!(lines[3]["gyro_deg_s"][0], 1.5);
+    assert_eq!(lines[10]["packets"], 10);
+    assert_eq!(lines[10]["frame_errors"], 1);
+}

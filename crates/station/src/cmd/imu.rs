@@ -50,7 +50,7 @@ struct AhrsArgs {
 
 #[derive(Args, Debug, Clone)]
 struct DecodeArgs {
-    /// Protocol: witmotion (the Selvedge framing arrives with the custom-board driver).
+    /// Protocol: witmotion or selvedge (docs/serial-framing.md).
     #[arg(long)]
     protocol: String,
     /// A raw byte log, or a serial capture (`# serial <protocol> <baud>` + `E:` lines).
@@ -69,8 +69,8 @@ pub fn run(a: ImuArgs) -> Result<()> {
 }
 
 fn decode(a: DecodeArgs) -> Result<()> {
-    if a.protocol != "witmotion" {
-        bail!("--protocol {:?}: only witmotion is implemented so far", a.protocol);
+    if a.protocol != "witmotion" && a.protocol != "selvedge" {
+        bail!("--protocol {:?}: expected witmotion or selvedge", a.protocol);
     }
     let raw = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
     // A serial capture is text starting with a comment; anything else is raw bytes.
@@ -80,6 +80,29 @@ fn decode(a: DecodeArgs) -> Result<()> {
     } else {
         raw
     };
+    if a.protocol == "selvedge" {
+        let mut d = selvedge_perception::serial::SelvedgeDecoder::new();
+        for chunk in bytes.chunks(4096) {
+            for p in d.push(chunk) {
+                if a.json {
+                    print_json(&p)?;
+                } else {
+                    println!("{}", serde_json::to_string(&p)?);
+                }
+            }
+        }
+        d.finish();
+        let st = d.stats();
+        if a.json {
+            print_json(&st)?;
+        } else {
+            eprintln!(
+                "{} packets, {} checksum errors, {} frame errors, {} bytes skipped, {} lost",
+                st.packets, st.checksum_errors, st.frame_errors, st.bytes_skipped, st.lost
+            );
+        }
+        return Ok(());
+    }
     let mut d = WitmotionDecoder::new();
     let emit = |p: &selvedge_perception::serial::WitmotionPacket| -> Result<()> {
         if a.json {
