@@ -43,10 +43,30 @@ pub struct MarchParams {
     pub max_samples: usize,
 }
 
-/// Appends the sample distances of `ray` to `out` (each sample stands for the interval
-/// [t, t + step)); `jitter` ∈ [0, 1) shifts the lattice for training. Returns how many
-/// samples were added.
-pub fn march(ray: &Ray, grid: &OccupancyGrid, params: MarchParams, jitter: f32, out: &mut Vec<f32>) -> usize {
+/// What a lattice point turned out to be, as decided by the caller of [`walk_lattice`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LatticePoint {
+    /// A sample was produced (counts towards `max_samples`).
+    Sampled,
+    /// Nothing here; go to the next lattice point.
+    Passed,
+    /// The whole cell is empty: jump to the first lattice point past its exit.
+    EmptyCell,
+}
+
+/// Walks the fixed lattice t = (k + jitter)·step of `ray` inside the grid's box, calling
+/// `visit(t, point, cell)` for every lattice point in a cell (points outside every cell
+/// are passed over), until `max_samples` points reported [`LatticePoint::Sampled`].
+/// Returns how many did. Both the static marcher ([`march`]) and the deformed one
+/// (`deform::DeformedSampler::march`) are this walk with a different `visit`.
+#[inline]
+pub fn walk_lattice(
+    ray: &Ray,
+    grid: &OccupancyGrid,
+    params: MarchParams,
+    jitter: f32,
+    mut visit: impl FnMut(f32, Vec3, [u32; 3]) -> LatticePoint,
+) -> usize {
     let Some((t0, t1)) = grid.aabb().intersect(ray) else {
         return 0;
     };
@@ -55,30 +75,48 @@ pub fn march(ray: &Ray, grid: &OccupancyGrid, params: MarchParams, jitter: f32, 
         return 0;
     }
     let inv_dir = Vec3::ONE / ray.dir;
-    let start = out.len();
+    let mut taken = 0;
     // Samples lie at t = (k + jitter) · step for integer k: a lattice fixed to the ray.
     let mut k = (t0 / step - jitter).ceil().max(0.0);
     loop {
         let t = (k + jitter) * step;
-        if t > t1 || out.len() - start >= params.max_samples {
+        if t > t1 || taken >= params.max_samples {
             break;
         }
         let p = ray.at(t);
-        match grid.cell_of(p) {
-            Some(c) if grid.is_occupied_index(grid.index(c)) => {
-                out.push(t);
+        let Some(c) = grid.cell_of(p) else {
+            k += 1.0;
+            continue;
+        };
+        match visit(t, p, c) {
+            LatticePoint::Sampled => {
+                taken += 1;
                 k += 1.0;
             }
-            Some(c) => {
+            LatticePoint::Passed => k += 1.0,
+            LatticePoint::EmptyCell => {
                 // Jump to the first lattice point past the cell's exit.
                 let t_exit = grid.exit_distance(c, ray.origin, inv_dir);
                 let k_next = (t_exit / step - jitter).ceil();
                 k = if k_next > k { k_next } else { k + 1.0 };
             }
-            None => k += 1.0,
         }
     }
-    out.len() - start
+    taken
+}
+
+/// Appends the sample distances of `ray` to `out` (each sample stands for the interval
+/// [t, t + step)); `jitter` ∈ [0, 1) shifts the lattice for training. Returns how many
+/// samples were added.
+pub fn march(ray: &Ray, grid: &OccupancyGrid, params: MarchParams, jitter: f32, out: &mut Vec<f32>) -> usize {
+    walk_lattice(ray, grid, params, jitter, |t, _, c| {
+        if grid.is_occupied_index(grid.index(c)) {
+            out.push(t);
+            LatticePoint::Sampled
+        } else {
+            LatticePoint::EmptyCell
+        }
+    })
 }
 
 #[cfg(test)]

@@ -17,7 +17,7 @@ use super::canonical_map::{SampleMap, SheetDeformation};
 use super::polar::polar_decomposition;
 use crate::camera::Ray;
 use crate::occupancy::OccupancyGrid;
-use crate::sampler::{MarchParams, RaySample};
+use crate::sampler::{walk_lattice, LatticePoint, MarchParams, RaySample};
 
 /// The view direction the colour network sees for `sample`: Rᵀ·dir with R the polar
 /// rotation of its deformation gradient, or `dir` itself (bit for bit) without one.
@@ -143,63 +143,46 @@ impl<'a> DeformedSampler<'a> {
         stats: &mut MapStats,
     ) -> usize {
         let grid = self.grid;
-        let Some((t0, t1)) = grid.aabb().intersect(ray) else {
-            return 0;
-        };
-        let step = params.step;
-        if step.is_nan() || step <= 0.0 || !ray.dir.is_finite() || !ray.origin.is_finite() {
-            return 0;
-        }
-        let inv_dir = Vec3::ONE / ray.dir;
-        let start = out.len();
-        let mut k = (t0 / step - jitter).ceil().max(0.0);
-        loop {
-            let t = (k + jitter) * step;
-            if t > t1 || out.len() - start >= params.max_samples {
-                break;
-            }
-            let p = ray.at(t);
-            let Some(c) = grid.cell_of(p) else {
-                k += 1.0;
-                continue;
-            };
+        walk_lattice(ray, grid, params, jitter, |t, p, c| {
             let i = grid.index(c);
-            if self.is_marked(i) {
-                stats.mapped += 1;
-                match self.map.map_point(p.as_dvec3()) {
-                    SampleMap::Fabric(f) => {
-                        stats.fabric += 1;
-                        stats.max_residual_m = stats.max_residual_m.max(f.residual_m);
-                        stats.max_iterations = stats.max_iterations.max(f.iterations);
-                        let x = p - f.displacement_world.as_vec3();
-                        if grid.is_occupied(x) {
-                            let mut smp = RaySample::plain(t, x, ray.dir);
-                            if f.gradient != DMat3::IDENTITY {
-                                smp.gradient = gradients.len() as u32;
-                                gradients.push(f.gradient);
-                            }
-                            out.push(smp);
-                        }
-                    }
-                    SampleMap::Vacated => stats.vacated += 1,
-                    SampleMap::Static => {
-                        stats.static_points += 1;
-                        if grid.is_occupied_index(i) {
-                            out.push(RaySample::plain(t, p, ray.dir));
-                        }
-                    }
-                    SampleMap::Unresolved => stats.unresolved += 1,
+            if !self.is_marked(i) {
+                if grid.is_occupied_index(i) {
+                    out.push(RaySample::plain(t, p, ray.dir));
+                    return LatticePoint::Sampled;
                 }
-                k += 1.0;
-            } else if grid.is_occupied_index(i) {
-                out.push(RaySample::plain(t, p, ray.dir));
-                k += 1.0;
-            } else {
-                let t_exit = grid.exit_distance(c, ray.origin, inv_dir);
-                let k_next = (t_exit / step - jitter).ceil();
-                k = if k_next > k { k_next } else { k + 1.0 };
+                return LatticePoint::EmptyCell;
             }
-        }
-        out.len() - start
+            stats.mapped += 1;
+            let before = out.len();
+            match self.map.map_point(p.as_dvec3()) {
+                SampleMap::Fabric(f) => {
+                    stats.fabric += 1;
+                    stats.max_residual_m = stats.max_residual_m.max(f.residual_m);
+                    stats.max_iterations = stats.max_iterations.max(f.iterations);
+                    let x = p - f.displacement_world.as_vec3();
+                    if grid.is_occupied(x) {
+                        let mut smp = RaySample::plain(t, x, ray.dir);
+                        if f.gradient != DMat3::IDENTITY {
+                            smp.gradient = gradients.len() as u32;
+                            gradients.push(f.gradient);
+                        }
+                        out.push(smp);
+                    }
+                }
+                SampleMap::Vacated => stats.vacated += 1,
+                SampleMap::Static => {
+                    stats.static_points += 1;
+                    if grid.is_occupied_index(i) {
+                        out.push(RaySample::plain(t, p, ray.dir));
+                    }
+                }
+                SampleMap::Unresolved => stats.unresolved += 1,
+            }
+            if out.len() > before {
+                LatticePoint::Sampled
+            } else {
+                LatticePoint::Passed
+            }
+        })
     }
 }
