@@ -8,21 +8,26 @@
 //! largest-swing frame of 20 s of `physics simulate --wind high`.
 
 use anyhow::{Context, Result};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use super::{flag, output, run};
+use super::{bench_setup, flag, output, run};
 
 /// The shapes measured, as `selvedge scene --displacement-shape` names them.
 const SHAPES: [&str; 2] = ["press", "wind"];
 
-/// The first number after `"key":` in a JSON text (enough for the binary's own output,
-/// whose top-level keys come before any nested ones).
+/// The number at `key`, searched depth-first through a JSON line of the binary's output.
 fn json_number(text: &str, key: &str) -> Result<f64> {
-    let pat = format!("\"{key}\":");
-    let at = text.find(&pat).with_context(|| format!("no {key:?} in {text}"))? + pat.len();
-    let rest = text[at..].trim_start();
-    let end = rest.find(|c: char| !(c.is_ascii_digit() || "+-.eE".contains(c))).unwrap_or(rest.len());
-    rest[..end].parse().with_context(|| format!("{key:?} is not a number in {text}"))
+    fn find(v: &serde_json::Value, key: &str) -> Option<f64> {
+        match v {
+            serde_json::Value::Object(m) => {
+                m.get(key).and_then(|x| x.as_f64()).or_else(|| m.values().find_map(|x| find(x, key)))
+            }
+            serde_json::Value::Array(a) => a.iter().find_map(|x| find(x, key)),
+            _ => None,
+        }
+    }
+    let v: serde_json::Value = serde_json::from_str(text).with_context(|| format!("not JSON: {text}"))?;
+    find(&v, key).with_context(|| format!("no number {key:?} in {text}"))
 }
 
 fn last_line(text: &str) -> &str {
@@ -31,13 +36,9 @@ fn last_line(text: &str) -> &str {
 
 pub(crate) fn bench_deform(root: &Path, args: &[String]) -> Result<()> {
     let seconds = flag(args, "--seconds").unwrap_or("300");
-    let out = PathBuf::from(flag(args, "--out").unwrap_or("target/bench-deform"));
-    let out = if out.is_absolute() { out } else { root.join(out) };
-    run(root, "cargo", &["build", "--release", "-p", "selvedge"])?;
-    let bin = root.join("target/release/selvedge");
-    let bin = bin.to_str().context("non-UTF-8 path")?;
+    let (out, bin) = bench_setup(root, args, "target/bench-deform")?;
+    let bin = bin.as_str();
     let p = |s: &str| out.join(s).to_string_lossy().into_owned();
-    std::fs::create_dir_all(&out)?;
     // Same seed: identical rest sheet and test cameras; the training views come from the
     // first scene only.
     for (k, shape) in SHAPES.iter().enumerate() {
@@ -205,4 +206,18 @@ pub(crate) fn bench_deform(root: &Path, args: &[String]) -> Result<()> {
     }
     println!("\ntargets: PSNR ≥ 28 dB and SSIM ≥ 0.92 on both shapes");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::json_number;
+
+    #[test]
+    fn finds_top_level_and_nested_numbers_in_a_render_summary() {
+        let line = "{\"views\":12,\"seconds_per_view\":0.21961808783333336,\"samples_per_ray\":8.535962422688803,\"deformed\":{\"field\":\"/work/main/target/bench-deform/press/displacement.csv\",\"max_abs_u_m\":0.06,\"in_plane_lipschitz_bound\":0.06304410652225137,\"contraction\":true,\"mapped_cells\":58848,\"setup_seconds\":0.009285814,\"samples\":{\"mapped\":10591590,\"fabric\":6697103,\"vacated\":382272,\"static_points\":3512215,\"unresolved\":0,\"max_residual_m\":1.3999926253631397e-11,\"max_iterations\":3}}}";
+        assert!((json_number(line, "seconds_per_view").unwrap_or(0.0) - 0.2196).abs() < 1e-3);
+        assert!((json_number(line, "setup_seconds").unwrap_or(0.0) - 0.0093).abs() < 1e-3);
+        assert!(json_number(line, "max_residual_m").is_ok_and(|r| r > 0.0 && r < 1e-10));
+        assert!(json_number(line, "no_such_key").is_err() && json_number("not json", "x").is_err());
+    }
 }

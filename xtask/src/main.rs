@@ -105,15 +105,24 @@ fn flag<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
     args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).map(String::as_str)
 }
 
-fn bench_nerf(root: &Path, args: &[String]) -> Result<()> {
-    let seconds = flag(args, "--seconds").unwrap_or("600");
-    let out = PathBuf::from(flag(args, "--out").unwrap_or("target/bench-nerf"));
+/// What every binary-driven benchmark starts with: the output folder (`--out`, else
+/// `default_out`, relative to the workspace root; created) and the release `selvedge`
+/// binary, built.
+fn bench_setup(root: &Path, args: &[String], default_out: &str) -> Result<(PathBuf, String)> {
+    let out = PathBuf::from(flag(args, "--out").unwrap_or(default_out));
     let out = if out.is_absolute() { out } else { root.join(out) };
     run(root, "cargo", &["build", "--release", "-p", "selvedge"])?;
     let bin = root.join("target/release/selvedge");
-    let bin = bin.to_str().context("non-UTF-8 path")?;
+    let bin = bin.to_str().context("non-UTF-8 path")?.to_string();
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    Ok((out, bin))
+}
+
+fn bench_nerf(root: &Path, args: &[String]) -> Result<()> {
+    let seconds = flag(args, "--seconds").unwrap_or("600");
+    let (out, bin) = bench_setup(root, args, "target/bench-nerf")?;
+    let bin = bin.as_str();
     let p = |s: &str| out.join(s).to_string_lossy().into_owned();
-    std::fs::create_dir_all(&out)?;
     run(
         root,
         bin,
