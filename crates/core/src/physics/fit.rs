@@ -102,7 +102,6 @@ pub fn fit_sheet(
     let t_axis =
         if up.length() > 0.3 { up.normalize() } else { Vec3::from_array(evecs[2].map(|x| x as f32)).normalize() };
     let s_axis = t_axis.cross(normal).normalize();
-    let _ = evals;
     // Extent from weighted 0.5 % / 99.5 % percentiles of the in-plane coordinates.
     let coords: Vec<(f64, f64, f64)> = occupied
         .iter()

@@ -8,7 +8,7 @@ use selvedge_types::scene::DisplacementField;
 
 use super::assembly::{assemble_in_plane, assemble_transverse, in_plane_map, transverse_map, DofMap, System};
 use super::loads::LoadCase;
-use super::mesh::{FieldPoint, SheetMesh, DOFS_PER_NODE};
+use super::mesh::{SheetMesh, DOFS_PER_NODE};
 use super::sparse::Factor;
 use super::{PhysicsError, Sheet};
 
@@ -177,11 +177,6 @@ impl SheetSolver {
 }
 
 impl SheetDisplacement {
-    /// A displacement from Hermite nodal values (4 per node) of u_s, u_t, u_n.
-    pub fn from_components(mesh: SheetMesh, components: [Vec<f64>; 3]) -> Self {
-        Self { mesh, components }
-    }
-
     /// The mesh.
     pub fn mesh(&self) -> &SheetMesh {
         &self.mesh
@@ -197,21 +192,11 @@ impl SheetDisplacement {
         std::array::from_fn(|c| self.mesh.evaluate(&self.components[c], s, t).value)
     }
 
-    /// Component `c` with derivatives at (s, t).
-    pub fn field_point(&self, c: usize, s: f64, t: f64) -> FieldPoint {
-        self.mesh.evaluate(&self.components[c], s, t)
-    }
-
     /// Sampled on a regular grid of `nodes` = (nx, ny) nodes (DESIGN §8 CSV layout).
     pub fn to_field(&self, nodes: [usize; 2]) -> Result<DisplacementField, PhysicsError> {
         let [w, h] = self.mesh.size;
         let (nx, ny) = (nodes[0].max(2), nodes[1].max(2));
         DisplacementField::from_fn(nx, ny, w, h, |s, t| self.sample(s, t)).map_err(PhysicsError::Scene)
-    }
-
-    /// Sampled at the mesh nodes (exact nodal values).
-    pub fn to_node_field(&self) -> Result<DisplacementField, PhysicsError> {
-        self.to_field(self.mesh.nodes())
     }
 
     /// Largest |u_n| and where: the best node, refined by sampling the cubic field in the

@@ -114,13 +114,6 @@ impl Wind {
         [q, q * MODULATION * ph.cos(), q * MODULATION * ph.sin()]
     }
 
-    /// Pressure at (s, τ), Pa.
-    pub fn pressure(&self, s: f64, time_s: f64) -> f64 {
-        let c = self.pressure_coefficients(time_s);
-        let ks = self.wavenumber * s;
-        c[0] + c[1] * ks.cos() + c[2] * ks.sin()
-    }
-
     /// Per mode, the projections ∫ φ_k ψ_j of the three spatial patterns ψ = (1, cos ks, sin ks).
     pub fn modal_patterns(&self, basis: &ModalBasis) -> Vec<[f64; 3]> {
         let mesh = basis.mesh();

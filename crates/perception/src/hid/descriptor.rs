@@ -398,18 +398,6 @@ impl ReportDescriptor {
         self.report_bits.get(&(kind, id)).map(|b| b.div_ceil(8) as usize + usize::from(self.uses_report_ids))
     }
 
-    /// Whether collection `c` is (or lies inside) a collection with `usage`.
-    pub fn within(&self, mut c: Option<usize>, usage: u32) -> bool {
-        while let Some(i) = c {
-            let Some(col) = self.collections.get(i) else { return false };
-            if col.usage == usage {
-                return true;
-            }
-            c = col.parent;
-        }
-        false
-    }
-
     /// The application collection enclosing collection `c`.
     pub fn application(&self, mut c: Option<usize>) -> Option<usize> {
         let mut last = None;

@@ -282,11 +282,6 @@ impl MultitouchLayout {
                 .collect(),
         })
     }
-
-    /// The field an element belongs to.
-    pub fn field(&self, r: ElementRef) -> Option<&Field> {
-        self.fields.get(r.field)
-    }
 }
 
 fn finger_collection(desc: &ReportDescriptor, mut c: Option<usize>) -> Option<usize> {

@@ -113,11 +113,6 @@ impl ClockAligner {
         self.predict_seconds(d)
     }
 
-    /// Host time of device time `ticks` (already unwrapped) under the current fit.
-    pub fn to_host(&self, ticks: u64) -> Option<f64> {
-        self.predict_seconds(ticks as f64 * self.p.tick_s)
-    }
-
     fn predict_seconds(&self, d: f64) -> Option<f64> {
         self.fit.map(|(a, b)| a + b * d)
     }
