@@ -8,7 +8,7 @@ use crate::camera::{Camera, Ray};
 use crate::deform::{canonical_dir, DeformError, DeformedSampler, MapStats, RestSheet};
 use crate::field::FieldBatch;
 use crate::model::NerfModel;
-use crate::sampler::{march, RaySample};
+use crate::sampler::{walk_lattice, LatticePoint, RaySample};
 use rayon::prelude::*;
 use selvedge_types::DeformationState;
 
@@ -129,7 +129,6 @@ impl RenderedView {
 #[derive(Default)]
 struct TileScratch {
     batch: FieldBatch,
-    lattice: Vec<f32>,
     candidates: Vec<RaySample>,
     gradients: Vec<glam::DMat3>,
     sample_index: Vec<u32>,
@@ -245,9 +244,15 @@ impl NerfModel {
         let params = self.march_params();
         match sampling {
             Sampling::Static => {
-                s.lattice.clear();
-                march(ray, &self.occupancy, params, 0.5, &mut s.lattice);
-                s.candidates.extend(s.lattice.iter().map(|&t| RaySample::plain(t, ray.at(t), ray.dir)));
+                let grid = &self.occupancy;
+                walk_lattice(ray, grid, params, 0.5, |t, p, c| {
+                    if grid.is_occupied_index(grid.index(c)) {
+                        s.candidates.push(RaySample::plain(t, p, ray.dir));
+                        LatticePoint::Sampled
+                    } else {
+                        LatticePoint::EmptyCell
+                    }
+                });
             }
             Sampling::Deformed(d) => {
                 d.march(ray, params, 0.5, &mut s.candidates, &mut s.gradients, &mut s.stats);
