@@ -187,6 +187,14 @@ impl SheetDisplacement {
         &self.components[c]
     }
 
+    /// The displacement under `k` times the load (linear theory).
+    pub fn scaled(&self, k: f64) -> SheetDisplacement {
+        SheetDisplacement {
+            mesh: self.mesh.clone(),
+            components: self.components.clone().map(|c| c.into_iter().map(|x| x * k).collect()),
+        }
+    }
+
     /// (u_s, u_t, u_n) at (s, t).
     pub fn sample(&self, s: f64, t: f64) -> [f64; 3] {
         std::array::from_fn(|c| self.mesh.evaluate(&self.components[c], s, t).value)

@@ -252,7 +252,7 @@ fn solve(a: SolveArgs) -> Result<SolveSummary> {
     let seconds = clock.now().seconds_since(t0);
     let (mut max, at) = u.max_abs_normal(&points);
     let mut load_scale = 1.0;
-    let mut field = u.to_field(grid)?;
+    let mut u = u;
     if let Some(depth) = a.depth_m {
         if !(depth.is_finite() && depth > 0.0) {
             bail!("--depth-m {depth}: must be positive");
@@ -261,15 +261,10 @@ fn solve(a: SolveArgs) -> Result<SolveSummary> {
             bail!("--depth-m: the load does not move the sheet out of its plane, so it cannot be scaled to a depth");
         }
         load_scale = depth / max;
-        let (nx, ny) = (field.nx(), field.ny());
-        let scaled = DisplacementField::from_fn(nx, ny, field.width(), field.height(), |s, t| {
-            let v = u.sample(s, t);
-            [v[0] * load_scale, v[1] * load_scale, v[2] * load_scale]
-        })?;
-        field = scaled;
+        u = u.scaled(load_scale);
         max = depth;
     }
-    field.save(&a.out)?;
+    u.to_field(grid)?.save(&a.out)?;
     let summary = SolveSummary {
         max_abs_u_n_m: max,
         at_m: at,
