@@ -144,6 +144,28 @@ pub fn extract_bits(bytes: &[u8], start: u32, size: u32) -> Option<u64> {
     Some(v)
 }
 
+/// Writes the low `size` (≤ 64) bits of `value` little-endian into `bytes` from bit
+/// `start`, the inverse of [`extract_bits`]; `None` (nothing written) when they do not fit.
+pub fn insert_bits(bytes: &mut [u8], start: u32, size: u32, value: u64) -> Option<()> {
+    if size == 0 || size > 64 {
+        return None;
+    }
+    let end = start as u64 + size as u64;
+    if end > bytes.len() as u64 * 8 {
+        return None;
+    }
+    for k in 0..size {
+        let bit = start + k;
+        let (i, m) = ((bit / 8) as usize, 1u8 << (bit % 8));
+        if (value >> k) & 1 == 1 {
+            bytes[i] |= m;
+        } else {
+            bytes[i] &= !m;
+        }
+    }
+    Some(())
+}
+
 fn sign_extend(v: u64, bits: u32) -> i64 {
     if bits >= 64 {
         return v as i64;
@@ -346,10 +368,14 @@ impl ReportDescriptor {
         offset: usize,
     ) -> Result<(), DescriptorError> {
         let (size, count) = (g.report_size, g.report_count);
+        // The count is bounded too: zero-bit elements would otherwise let a field claim
+        // billions of elements that every consumer then walks.
         let bits =
-            size.checked_mul(count).filter(|&b| b <= MAX_FIELD_BITS).ok_or_else(|| DescriptorError::Structure {
-                offset,
-                message: format!("field of {count} × {size} bits is larger than a report can be"),
+            size.checked_mul(count).filter(|&b| b <= MAX_FIELD_BITS && count <= MAX_FIELD_BITS).ok_or_else(|| {
+                DescriptorError::Structure {
+                    offset,
+                    message: format!("field of {count} × {size} bits is larger than a report can be"),
+                }
             })?;
         let key = (kind, g.report_id);
         let start = self.report_bits.get(&key).copied().unwrap_or(0);

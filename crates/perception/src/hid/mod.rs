@@ -1,10 +1,13 @@
 //! HID: the generic report-descriptor parser ([`descriptor`]) and the multitouch
-//! digitizer layout and decoder built on it ([`multitouch`]).
+//! digitizer layout and decoder built on it ([`multitouch`]), and its inverse, the report
+//! encoder ([`encode`]) the mock devices use.
 
 pub mod descriptor;
+pub mod encode;
 pub mod multitouch;
 
 pub use descriptor::{DescriptorError, Field, ReportDescriptor, ReportKind};
+pub use encode::{EncodeError, RangeCheck};
 pub use multitouch::{ContactValues, DecodeError, MultitouchLayout, TouchReport, TouchReportLayout};
 
 #[cfg(test)]

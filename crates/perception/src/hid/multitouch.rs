@@ -167,8 +167,9 @@ pub struct MultitouchLayout {
     pub uses_report_ids: bool,
     /// One layout per multitouch input report.
     pub reports: Vec<TouchReportLayout>,
+    /// The descriptor's fields, which the [`ElementRef`]s index.
     #[serde(skip)]
-    fields: Vec<Field>,
+    pub(crate) fields: Vec<Field>,
 }
 
 impl MultitouchLayout {

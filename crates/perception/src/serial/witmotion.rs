@@ -114,6 +114,54 @@ pub fn decode_packet(p: &[u8; PACKET_LEN]) -> WitmotionPacket {
     }
 }
 
+/// Encodes one packet the way the device does, the inverse of [`decode_packet`]: values
+/// are quantised to the nearest count of their scale (saturating at the int16 range),
+/// temperatures to 0.01 °C, and the checksum appended. Used by the mock devices.
+pub fn encode_packet(p: &WitmotionPacket) -> [u8; PACKET_LEN] {
+    let q = |v: f64, full: f64| -> i16 {
+        let c = (v * 32768.0 / full).round();
+        if c.is_nan() {
+            0
+        } else {
+            c.clamp(i16::MIN as f64, i16::MAX as f64) as i16
+        }
+    };
+    let (kind, data): (u8, [u8; 8]) = match *p {
+        WitmotionPacket::Time { date, ms } => {
+            let m = ms.to_le_bytes();
+            (0x50, [date[0], date[1], date[2], date[3], date[4], date[5], m[0], m[1]])
+        }
+        WitmotionPacket::Accel { g, temperature_c } => {
+            (0x51, words([q(g[0], 16.0), q(g[1], 16.0), q(g[2], 16.0), q(temperature_c, 327.68)]))
+        }
+        WitmotionPacket::Gyro { deg_s, temperature_c } => {
+            (0x52, words([q(deg_s[0], 2000.0), q(deg_s[1], 2000.0), q(deg_s[2], 2000.0), q(temperature_c, 327.68)]))
+        }
+        WitmotionPacket::Angle { deg, word } => {
+            (0x53, words([q(deg[0], 180.0), q(deg[1], 180.0), q(deg[2], 180.0), word]))
+        }
+        WitmotionPacket::Mag { raw, temperature_c } => {
+            (0x54, words([raw[0], raw[1], raw[2], q(temperature_c, 327.68)]))
+        }
+        WitmotionPacket::Quaternion { q: v } => (0x59, words([q(v[0], 1.0), q(v[1], 1.0), q(v[2], 1.0), q(v[3], 1.0)])),
+        WitmotionPacket::Other { kind, words: w } => (kind, words(w)),
+    };
+    let mut out = [0u8; PACKET_LEN];
+    out[0] = HEADER;
+    out[1] = kind;
+    out[2..10].copy_from_slice(&data);
+    out[10] = out[..10].iter().fold(0u8, |a, &b| a.wrapping_add(b));
+    out
+}
+
+fn words(w: [i16; 4]) -> [u8; 8] {
+    let mut out = [0u8; 8];
+    for (k, v) in w.iter().enumerate() {
+        out[2 * k..2 * k + 2].copy_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
 impl WitmotionDecoder {
     /// A decoder with nothing buffered.
     pub fn new() -> Self {
@@ -191,6 +239,32 @@ mod tests {
         let sum = p.iter().fold(0u8, |a, &b| a.wrapping_add(b));
         p.push(sum);
         p
+    }
+
+    #[test]
+    fn encode_is_the_inverse_of_decode() {
+        let mut s = 0x6a09e667f3bcc909u64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        for k in 0..4000 {
+            let kind = [0x50, 0x51, 0x52, 0x53, 0x54, 0x59, 0x5f, 0x42][k % 8];
+            let w = [next() as i16, next() as i16, next() as i16, next() as i16];
+            let bytes: [u8; PACKET_LEN] = packet(kind, w).try_into().unwrap_or([0; PACKET_LEN]);
+            let p = decode_packet(&bytes);
+            assert_eq!(encode_packet(&p), bytes, "{p:?}");
+        }
+        // Quantised like the device: nearest count, saturating.
+        let p = encode_packet(&WitmotionPacket::Accel { g: [1.0, -0.00025, 99.0], temperature_c: 25.26 });
+        assert_eq!(
+            decode_packet(&p),
+            WitmotionPacket::Accel { g: [1.0, -0.00048828125, 32767.0 / 2048.0], temperature_c: 25.26 }
+        );
+        let p = encode_packet(&WitmotionPacket::Gyro { deg_s: [f64::NAN, -1e9, 0.0], temperature_c: 0.0 });
+        assert_eq!(decode_packet(&p), WitmotionPacket::Gyro { deg_s: [0.0, -2000.0, 0.0], temperature_c: 0.0 });
     }
 
     #[test]
