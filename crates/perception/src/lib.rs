@@ -8,16 +8,24 @@
 //! a later issue; today the crate provides the [`filters`] module with the One Euro filter
 //! and its streaming CSV driver, [`hid`]: the report-descriptor parser and the
 //! multitouch decoder, and [`serial`]: the WitMotion decoder.
+//! [`drivers`] holds the real device threads (hidraw via hidapi, serial via serialport)
+//! with reconnect backoff, and `list_devices` for what is attached.
 //!
 //! Layering: this crate must NOT depend on `selvedge-core` (perception records and replays
 //! without a model; the core trains offline without devices). Both may use
 //! `selvedge-types`. Time comes from a `selvedge_types::Clock` or from sample timestamps,
 //! never from `Instant::now`, so replays are deterministic. Nothing a device sends may panic.
 
+pub mod device;
+pub mod drivers;
 pub mod filters;
+pub mod gestures;
 pub mod hid;
+pub mod imu;
+pub mod pipeline;
 pub mod serial;
 pub mod time;
+pub mod touch;
 
 pub use filters::{OneEuroError, OneEuroFilter, OneEuroParams};
 

@@ -1,9 +1,12 @@
-//! Signal filters for the perception layer. Today: the One Euro filter for contact
-//! position and pressure; the Madgwick/Mahony AHRS filters for IMU attitude come later.
+//! Signal filters for the perception layer: the One Euro filter for contact position and
+//! pressure, the Madgwick/Mahony AHRS filters for IMU attitude, and gyro-bias estimation
+//! at rest ([`GyroBiasEstimator`]).
 
 pub mod ahrs;
+pub mod gyro_bias;
 pub mod one_euro;
 
+pub use gyro_bias::{GyroBiasEstimator, GyroBiasParams};
 pub use one_euro::{
     filter_csv, smoothing_factor, CsvSummary, OneEuroError, OneEuroFilter, OneEuroParams, RateSource, CSV_OUTPUT_HEADER,
 };
