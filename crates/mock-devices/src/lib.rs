@@ -2,17 +2,27 @@
 //! real drivers use, so CI and bench tests exercise the real perception code without
 //! hardware (DESIGN §1, §8).
 //!
-//! It will hold the replay drivers, a pty-backed virtual serial port and a synthetic
-//! gesture → recording generator. The first piece is [`recording`]: the reader and writer
-//! of hid-recorder text recordings (`N:`, `I:`, `R:`, `E:` lines) and of serial captures in
-//! the same style.
+//! It will hold the replay drivers and a pty-backed virtual serial port. Today it has
+//! [`recording`], the reader and writer of hid-recorder text recordings (`N:`, `I:`, `R:`,
+//! `E:` lines) and of serial captures in the same style, and [`generator`], which turns
+//! scripted gestures (TOML) into recordings for a chosen real HID descriptor or serial IMU
+//! protocol, with exact ground truth.
+//! [`pty`] is the virtual serial port: a pty pair whose slave path the real serial driver
+//! opens, fed with a serial capture's bytes at their recorded pace or all at once.
 //!
 //! Layering: depends on `selvedge-types` and `selvedge-perception` only; it must NOT depend
 //! on `selvedge-core`. Replay time comes from the recording's timestamps (driving a
 //! `selvedge_types::VirtualClock`), never `Instant::now`.
 
+pub mod generator;
+#[cfg(unix)]
+pub mod pty;
 pub mod recording;
+pub mod replay;
 
+pub use generator::{
+    GestureScript, HidGenerator, HidSession, HidTruth, ImuGenerator, ImuProtocol, ImuSession, ImuTruth,
+};
 pub use recording::{
     DeviceInfo, OtherLine, RecordedEvent, Recording, RecordingError, RecordingLine, RecordingLines, SerialHeader,
 };
