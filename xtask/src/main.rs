@@ -9,8 +9,11 @@
 //!   displacement evaluation and the deformation network against the solver.
 //! - `cargo xtask bench deform [--seconds S]`: a trained tapestry rendered deformed
 //!   against the generator's ground truth.
+//! - `cargo xtask bench perception`: the 1 kHz perception pipeline with ten contacts —
+//!   CPU share, per-tick cost, real-time lateness, position and attitude error.
 
 mod bench_deform;
+mod bench_perception;
 mod bench_physics;
 
 use anyhow::{bail, Context, Result};
@@ -26,11 +29,12 @@ fn main() -> Result<()> {
             Some("nerf") => bench_nerf(&root, &args[2..]),
             Some("deform") => bench_deform::bench_deform(&root, &args[2..]),
             Some("physics") => bench_physics::bench_physics(&root, &args[2..]),
-            other => bail!("unknown benchmark {other:?}; available: nerf, deform, physics"),
+            Some("perception") => bench_perception::bench_perception(&root),
+            other => bail!("unknown benchmark {other:?}; available: nerf, deform, physics, perception"),
         },
         Some("layering") => layering(&root),
         _ => {
-            eprintln!("usage: cargo xtask <ci | layering | bench nerf|deform|physics [options]>");
+            eprintln!("usage: cargo xtask <ci | layering | bench nerf|deform|physics|perception [options]>");
             std::process::exit(2);
         }
     }

@@ -2,13 +2,14 @@
 //! real drivers use, so CI and bench tests exercise the real perception code without
 //! hardware (DESIGN §1, §8).
 //!
-//! It will hold the replay drivers and a pty-backed virtual serial port. Today it has
-//! [`recording`], the reader and writer of hid-recorder text recordings (`N:`, `I:`, `R:`,
-//! `E:` lines) and of serial captures in the same style, and [`generator`], which turns
-//! scripted gestures (TOML) into recordings for a chosen real HID descriptor or serial IMU
-//! protocol, with exact ground truth.
-//! [`pty`] is the virtual serial port: a pty pair whose slave path the real serial driver
-//! opens, fed with a serial capture's bytes at their recorded pace or all at once.
+//! - [`recording`]: the reader and writer of hid-recorder text recordings (`N:`, `I:`,
+//!   `R:`, `E:` lines) and of serial captures in the same style;
+//! - [`replay`]: recordings as devices, merged in time and run through the perception
+//!   pipeline on a virtual clock (deterministic) or paced on a real one;
+//! - [`pty`]: the virtual serial port — a pty pair whose slave path the real serial
+//!   driver opens, fed with a capture's bytes at their recorded pace or all at once;
+//! - [`generator`]: scripted gestures (TOML) → recordings for a chosen real HID
+//!   descriptor or serial IMU protocol, with exact ground truth.
 //!
 //! Layering: depends on `selvedge-types` and `selvedge-perception` only; it must NOT depend
 //! on `selvedge-core`. Replay time comes from the recording's timestamps (driving a

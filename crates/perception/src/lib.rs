@@ -1,15 +1,17 @@
 //! Selvedge's perception layer: everything between a visitor's finger (or a tilted
 //! station) and the plain-data [`selvedge_types`] messages the rest of the station consumes.
 //!
-//! It will hold the device drivers (USB HID multitouch digitizer via hidapi, serial IMU and
-//! force sensors), the protocol decoders (HID report descriptors and input reports,
-//! WitMotion and the Selvedge COBS framing), clock alignment of device time to host time,
-//! the 1 kHz resampler, filters and gesture recognition (DESIGN §5). Most of that arrives in
-//! a later issue; today the crate provides the [`filters`] module with the One Euro filter
-//! and its streaming CSV driver, [`hid`]: the report-descriptor parser and the
-//! multitouch decoder, and [`serial`]: the WitMotion decoder.
-//! [`drivers`] holds the real device threads (hidraw via hidapi, serial via serialport)
-//! with reconnect backoff, and `list_devices` for what is attached.
+//! Bytes come in as [`device::DeviceEvent`]s — from the real driver threads in
+//! [`drivers`] (hidraw via hidapi, serial via serialport, reconnect with backoff) or from a
+//! replay — and [`pipeline::PerceptionPipeline`] turns them into one
+//! [`selvedge_types::InputFrame`] per 1 ms tick (DESIGN §2, §5):
+//! - [`hid`]: the report-descriptor parser, the multitouch layout, decoder and encoder;
+//! - [`touch`]: frames from reports (hybrid mode), tracking, resampling and filtering;
+//! - [`serial`]: the WitMotion and Selvedge (COBS + CRC-16) decoders; [`imu`]: samples →
+//!   gyro bias at rest → AHRS attitude;
+//! - [`time`]: device → station clock alignment and the resampler's [`time::SampleTrack`];
+//! - [`filters`]: One Euro, Madgwick, Mahony, gyro-bias estimation; [`gestures`]: tap,
+//!   press, drag, pinch, rotate.
 //!
 //! Layering: this crate must NOT depend on `selvedge-core` (perception records and replays
 //! without a model; the core trains offline without devices). Both may use

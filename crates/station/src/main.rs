@@ -32,8 +32,16 @@ enum Command {
     Hid(cmd::hid::HidArgs),
     /// Serial IMUs: a recorded stream decoded packet by packet.
     Imu(cmd::imu::ImuArgs),
+    /// Synthetic device recordings from gesture scripts (HID touch, serial IMU), with ground truth.
+    Mock(cmd::mock::MockArgs),
+    /// Recorded devices through the perception pipeline: InputFrames as JSON lines.
+    Replay(cmd::replay::ReplayArgs),
     /// The sheet solver: static solves, natural modes, simulation in wind.
     Physics(cmd::physics::PhysicsArgs),
+    /// Attached HID devices and serial ports, as the drivers see them.
+    Devices(cmd::devices::DevicesArgs),
+    /// Record a real HID or serial device for a while into a recording file.
+    Record(cmd::record::RecordArgs),
     /// The whole pipeline on the built-in tapestry: scene, train, render, eval.
     Demo(cmd::demo::DemoArgs),
 }
@@ -52,7 +60,11 @@ fn main() -> ExitCode {
         Command::Filter(a) => cmd::filter::run(a),
         Command::Hid(a) => cmd::hid::run(a),
         Command::Imu(a) => cmd::imu::run(a),
+        Command::Mock(a) => cmd::mock::run(a),
         Command::Physics(a) => cmd::physics::run(a),
+        Command::Devices(a) => cmd::devices::run(a),
+        Command::Record(a) => cmd::record::run(a),
+        Command::Replay(a) => cmd::replay::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     };
     match result {

@@ -1,11 +1,15 @@
 //! One module per subcommand.
 
 pub mod demo;
+pub mod devices;
 pub mod eval;
 pub mod filter;
 pub mod hid;
 pub mod imu;
+pub mod mock;
 pub mod physics;
+pub mod record;
 pub mod render;
+pub mod replay;
 pub mod scene;
 pub mod train;

@@ -1,0 +1,248 @@
+//! `selvedge record`: runs a real driver (HID or serial) for a while on the host
+//! monotonic clock and writes what it read as a recording (DESIGN §8) — hid-recorder
+//! format for HID (`N:`, `I:` when known, `R:` descriptor, one `E:` per report) or a
+//! serial capture (`# serial <protocol> <baud>`, one `E:` per read) — with times relative
+//! to the first event, so `selvedge replay`, `hid decode` and `imu decode` read it back.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::{ArgGroup, Args};
+use selvedge_mock::recording::{DeviceInfo, RecordedEvent, Recording, SerialHeader};
+use selvedge_perception::device::{DeviceEvent, DeviceId, DeviceKind, SerialProtocol};
+use selvedge_perception::drivers::{
+    list_hid_devices, spawn_hid, spawn_serial, DriverHandle, HidConfig, HidTarget, SerialConfig,
+};
+use selvedge_types::{Clock, MonotonicClock, Timestamp};
+
+use crate::output::print_json;
+
+/// Arguments of `selvedge record`.
+#[derive(Args, Debug, Clone)]
+#[command(group(ArgGroup::new("source").required(true).args(["hid", "serial"])))]
+pub struct RecordArgs {
+    /// hidraw node to record (e.g. /dev/hidraw3), or `auto` for the first multitouch digitizer.
+    #[arg(long, value_name = "PATH")]
+    hid: Option<String>,
+    /// Serial port to record (e.g. /dev/ttyUSB0).
+    #[arg(long, value_name = "PATH")]
+    serial: Option<String>,
+    /// Serial protocol, written in the capture header: witmotion or selvedge.
+    #[arg(long, default_value = "witmotion", conflicts_with = "hid")]
+    protocol: String,
+    /// Serial baud rate.
+    #[arg(long, default_value_t = 115_200, conflicts_with = "hid")]
+    baud: u32,
+    /// How long to record, in seconds.
+    #[arg(long)]
+    seconds: f64,
+    /// The recording to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Print the summary as one JSON document.
+    #[arg(long)]
+    json: bool,
+}
+
+/// What `selvedge record` prints when it is done.
+#[derive(Debug, Clone, serde::Serialize)]
+struct Summary {
+    out: String,
+    kind: &'static str,
+    path: String,
+    name: String,
+    events: usize,
+    bytes: usize,
+    connects: u64,
+    disconnects: u64,
+    dropped_reads: u64,
+    seconds: f64,
+}
+
+/// Turns driver events into a recording: the first connect gives the header, every read
+/// an `E:` line timed from the first read.
+#[derive(Debug, Default)]
+struct Collector {
+    rec: Recording,
+    /// (name, path) of the first connect.
+    described: Option<(String, String)>,
+    first: Option<Timestamp>,
+    bytes: usize,
+    last_reason: Option<String>,
+}
+
+impl Collector {
+    fn take(&mut self, ev: DeviceEvent) {
+        match ev {
+            DeviceEvent::Connected { description, .. } => {
+                if self.described.is_some() {
+                    return;
+                }
+                match &description.kind {
+                    DeviceKind::Hid { descriptor } => {
+                        self.rec.name = Some(description.name.clone());
+                        self.rec.descriptor = Some(descriptor.clone());
+                    }
+                    DeviceKind::Serial { protocol, baud } => {
+                        self.rec.serial = Some(SerialHeader { protocol: protocol.name().to_string(), baud: *baud });
+                    }
+                }
+                self.described = Some((description.name, description.path));
+            }
+            DeviceEvent::Data { arrived, bytes, .. } => {
+                let t0 = *self.first.get_or_insert(arrived);
+                let micros = arrived.0.saturating_sub(t0.0) / 1_000;
+                self.bytes += bytes.len();
+                self.rec.events.push(RecordedEvent::from_micros(micros, bytes));
+            }
+            DeviceEvent::Disconnected { reason, .. } => self.last_reason = Some(reason),
+        }
+    }
+}
+
+/// The longest recording one call makes (a day); longer is almost surely a typo.
+const MAX_SECONDS: f64 = 86_400.0;
+
+/// Runs the command.
+pub fn run(a: RecordArgs) -> Result<()> {
+    if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= MAX_SECONDS) {
+        bail!("--seconds {}: must be a positive number of seconds (at most {MAX_SECONDS})", a.seconds);
+    }
+    let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::new());
+    let (tx, rx) = crossbeam_channel::bounded::<DeviceEvent>(4096);
+    let device = DeviceId(0);
+    let (path, serial) = match (&a.hid, &a.serial) {
+        (Some(p), None) => (p.clone(), None),
+        (None, Some(p)) => {
+            let Some(protocol) = SerialProtocol::from_name(&a.protocol) else {
+                bail!("--protocol {:?}: expected witmotion or selvedge", a.protocol);
+            };
+            if a.baud == 0 {
+                bail!("--baud 0: must be a positive baud rate");
+            }
+            (p.clone(), Some(protocol))
+        }
+        _ => bail!("give exactly one of --hid PATH and --serial PATH"),
+    };
+    // A mistyped output folder fails before recording, not after (and an existing file is
+    // only replaced once there is something to put in it).
+    let parent = a.out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    if !parent.is_dir() {
+        bail!("{}: the folder {} does not exist", a.out.display(), parent.display());
+    }
+    let driver: DriverHandle = match serial {
+        Some(protocol) => {
+            spawn_serial(SerialConfig::new(device, path.as_str(), protocol, a.baud), Arc::clone(&clock), tx)
+        }
+        None => {
+            let target = if path == "auto" { HidTarget::FirstMultitouch } else { HidTarget::Path(path.clone()) };
+            spawn_hid(HidConfig::new(device, target), Arc::clone(&clock), tx)
+        }
+    }
+    .with_context(|| format!("starting the driver for {path}"))?;
+
+    let label = if a.hid.as_deref() == Some("auto") { "--hid auto".to_string() } else { path.clone() };
+    let start = clock.now();
+    let end = Timestamp(start.0.saturating_add((a.seconds * 1e9) as u64));
+    let mut c = Collector::default();
+    loop {
+        let now = clock.now();
+        if now >= end {
+            break;
+        }
+        let wait = Duration::from_nanos(end.0 - now.0).min(Duration::from_millis(100));
+        match rx.recv_timeout(wait) {
+            Ok(ev) => c.take(ev),
+            Err(crossbeam_channel::RecvTimeoutError::Timeout) => {}
+            Err(crossbeam_channel::RecvTimeoutError::Disconnected) => break,
+        }
+    }
+    let recorded_s = clock.now().seconds_since(start);
+    let stats = driver.stop();
+    // Reads that arrived in time but were still queued.
+    while let Ok(ev) = rx.try_recv() {
+        if ev.time() <= end {
+            c.take(ev);
+        }
+    }
+    let Some((name, dev_path)) = c.described.clone() else {
+        let why = c.last_reason.or(stats.last_error).unwrap_or_else(|| "no reason given".into());
+        bail!("{label}: no device connected within {} s ({why}); nothing written to {}", a.seconds, a.out.display());
+    };
+    let mut rec = c.rec;
+    if rec.descriptor.is_some() {
+        // The I: line, when enumeration knows the node.
+        if let Ok(list) = list_hid_devices() {
+            if let Some(d) = list.iter().find(|d| d.path == dev_path) {
+                if let Some(bus) = d.linux_bus {
+                    rec.info = Some(DeviceInfo { bus, vid: d.vendor_id, pid: d.product_id });
+                }
+            }
+        }
+    }
+    rec.comments.push(format!(
+        "selvedge record: {dev_path}, {} s, {} disconnect(s), {} dropped read(s)",
+        a.seconds, stats.disconnects, stats.dropped_reads
+    ));
+    let file = std::fs::File::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    {
+        use std::io::Write;
+        rec.write_to(&mut w).and_then(|()| w.flush()).with_context(|| format!("writing {}", a.out.display()))?;
+    }
+    let summary = Summary {
+        out: a.out.display().to_string(),
+        kind: if rec.serial.is_some() { "serial" } else { "hid" },
+        path: dev_path,
+        name,
+        events: rec.events.len(),
+        bytes: c.bytes,
+        connects: stats.connects,
+        disconnects: stats.disconnects,
+        dropped_reads: stats.dropped_reads,
+        seconds: recorded_s,
+    };
+    if a.json {
+        print_json(&summary)?;
+    } else {
+        println!(
+            "{}: {} events, {} bytes from {} in {:.1} s; {} disconnect(s), {} dropped read(s)",
+            summary.out,
+            summary.events,
+            summary.bytes,
+            summary.path,
+            summary.seconds,
+            summary.disconnects,
+            summary.dropped_reads
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use selvedge_perception::device::DeviceDescription;
+
+    #[test]
+    fn hid_events_become_a_hid_recorder_file() {
+        let mut c = Collector::default();
+        let hid = |descriptor: Vec<u8>| DeviceDescription {
+            name: "Touch".into(),
+            path: "/dev/hidraw1".into(),
+            kind: DeviceKind::Hid { descriptor },
+        };
+        let d = DeviceId(0);
+        c.take(DeviceEvent::Connected { device: d, description: hid(vec![0x05, 0x0d]), at: Timestamp(5) });
+        c.take(DeviceEvent::Data { device: d, arrived: Timestamp(2_000_000_000), bytes: vec![1, 0xff] });
+        c.take(DeviceEvent::Disconnected { device: d, at: Timestamp(2_100_000_000), reason: "gone".into() });
+        // A reconnect keeps the first header; times stay relative to the first report.
+        c.take(DeviceEvent::Connected { device: d, description: hid(vec![9]), at: Timestamp(3_000_000_000) });
+        c.take(DeviceEvent::Data { device: d, arrived: Timestamp(3_500_250_000), bytes: vec![2] });
+        assert_eq!(c.rec.to_text(), "N: Touch\nR: 2 05 0d\nE: 000000.000000 2 01 ff\nE: 000001.500250 1 02\n");
+        assert_eq!((c.bytes, c.last_reason.as_deref()), (3, Some("gone")));
+        assert_eq!(c.described, Some(("Touch".into(), "/dev/hidraw1".into())));
+    }
+}
