@@ -85,3 +85,55 @@ fn an_events_only_recording_needs_a_descriptor_and_says_so() {
     // Five reports 125 ms apart: one finger down for ~0.5 s plus the 0.5 s lost timeout.
     assert!(moving > 400, "{moving} frames with a contact");
 }
+
+#[test]
+fn realtime_replay_paces_on_the_host_clock_and_sees_the_same_gestures() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("short.toml");
+    std::fs::write(
+        &script,
+        "[options]\nseed = 2\njitter_ms = 0.5\n[[tap]]\nat = [0.4, 0.4]\nstart_s = 0.1\n\
+         [[drag]]\nfrom = [0.2, 0.5]\nto = [0.7, 0.5]\nstart_s = 0.4\nduration_s = 0.4\n",
+    )
+    .unwrap();
+    let hid = dir.path().join("short.hid");
+    run(&[
+        "mock",
+        "gesture",
+        "--descriptor",
+        &fixture("hid/recordings/steam-deck_fts3528_2808_1015.hid"),
+        "--script",
+        script.to_str().unwrap(),
+        "--out",
+        hid.to_str().unwrap(),
+    ]);
+    let kinds = |out: &std::process::Output| -> Vec<String> {
+        let mut k: Vec<String> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+            .flat_map(|f| {
+                f["gestures"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|g| g["kind"].as_str().unwrap().to_string())
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        k.dedup();
+        k
+    };
+    let virt = run(&["replay", hid.to_str().unwrap(), "--json"]);
+    use selvedge_types::Clock;
+    let clock = selvedge_types::MonotonicClock::new();
+    let real = run(&["replay", hid.to_str().unwrap(), "--realtime", "--json"]);
+    let took = clock.now().as_secs_f64();
+    assert!(took > 0.7, "a 0.8 s session replayed in real time took {took} s");
+    assert_eq!(kinds(&virt), ["tap", "drag", "drag_end"]);
+    assert_eq!(kinds(&real), kinds(&virt));
+    let ticks: Vec<u64> = String::from_utf8_lossy(&real.stdout)
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["tick"].as_u64().unwrap())
+        .collect();
+    assert!(ticks.windows(2).all(|w| w[1] == w[0] + 1), "one frame per tick, none skipped");
+}
