@@ -1,7 +1,14 @@
-//! selvedge-display: what the visitor sees. For now the headless output path: a rendered
-//! view written as a PNG. The wgpu renderer and the station window live here too as they
-//! arrive (DESIGN §6).
+//! selvedge-display: what the visitor sees (DESIGN §6).
+//!
+//! - [`gpu`]: the wgpu renderer — the trained model uploaded once, a compute pass per
+//!   view over `shaders/render.wgsl` (Vulkan: a real GPU or Mesa's lavapipe);
+//! - [`shader_types`]: the Rust mirrors of the shaders' structs and constants, checked
+//!   against the WGSL by naga in tests;
+//! - [`headless`]: rendered views written as PNG files.
 //!
 //! Depends on `selvedge-core`'s model types, read-only; never on `selvedge-perception`.
+//! Only this crate owns `shaders/`.
 
+pub mod gpu;
 pub mod headless;
+pub mod shader_types;

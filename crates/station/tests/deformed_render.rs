@@ -104,6 +104,34 @@ fn pressed_tapestry_matches_its_ground_truth() {
 
     let still = dir.path().join("still");
     selvedge(&["render", "--model", s(&model), "--data", s(&scene), "--split", "deformed_test", "--out", s(&still)]);
+    // The same views on the GPU (lavapipe in CI): within 45 dB of the CPU reference.
+    let on_gpu = dir.path().join("gpu");
+    let out = selvedge(&[
+        "render",
+        "--model",
+        s(&model),
+        "--data",
+        s(&scene),
+        "--split",
+        "deformed_test",
+        "--out",
+        s(&on_gpu),
+        "--gpu",
+        "--json",
+    ]);
+    let summary: serde_json::Value = serde_json::from_str(out.lines().last().expect("summary")).expect("JSON");
+    let renderer = summary["renderer"].as_str().unwrap_or("");
+    assert!(
+        renderer.starts_with("gpu:"),
+        "render --gpu fell back to {renderer:?}: this test needs a Vulkan adapter (apt-get install mesa-vulkan-drivers libvulkan1)"
+    );
+    for entry in std::fs::read_dir(&still).expect("still renders") {
+        let name = entry.expect("entry").file_name();
+        let (a, b) = (composite(&still.join(&name)), composite(&on_gpu.join(&name)));
+        let p = selvedge_core::metrics::psnr(&a, &b).expect("same size");
+        eprintln!("{}: GPU vs CPU {p:.1} dB", name.to_string_lossy());
+        assert!(p >= 45.0, "{}: GPU vs CPU {p:.2} dB < 45", name.to_string_lossy());
+    }
     let (p_def, ssim_def) = eval(&scene, "deformed_test", &deformed);
     let (p_still, _) = eval(&scene, "deformed_test", &still);
     // Measured 29.4–29.9 dB per view (the model itself: ≈ 29.6 dB on the rest test views).

@@ -75,6 +75,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         split: "test".into(),
         out: pred.clone(),
         displacement: None,
+        gpu: false,
         json: false,
     })?;
     eprintln!("[5/6] scoring against the generator's ground truth");
@@ -92,6 +93,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         split: "deformed_test".into(),
         out: pressed_pred.clone(),
         displacement: Some(press),
+        gpu: false,
         json: false,
     })?;
     super::eval::run(super::eval::EvalArgs {

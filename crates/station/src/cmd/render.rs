@@ -34,6 +34,10 @@ pub struct RenderArgs {
     /// spanning the sheet of DATA/scene.toml).
     #[arg(long, value_name = "FIELD.csv")]
     pub displacement: Option<PathBuf>,
+    /// Render on the GPU (wgpu, Vulkan: a real GPU or lavapipe). Without an adapter the
+    /// command says so and renders on the CPU.
+    #[arg(long)]
+    pub gpu: bool,
     /// Print one JSON line per view and a summary.
     #[arg(long)]
     pub json: bool,
@@ -65,8 +69,10 @@ pub struct RenderSummary {
     pub views: usize,
     /// Mean seconds per view (rendering and writing the PNG).
     pub seconds_per_view: f64,
-    /// Mean density samples per ray.
+    /// Mean density samples per ray (CPU renderer; the GPU renderer does not count them).
     pub samples_per_ray: f64,
+    /// "cpu", or "gpu: <adapter name>".
+    pub renderer: String,
     /// Present when rendered with `--displacement`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deformed: Option<DeformedSummary>,
@@ -110,19 +116,38 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         None => None,
     };
     let sampler = map.as_ref().map(|(_, m)| model.deformed_sampler(m));
+    let gpu = if a.gpu {
+        if a.displacement.is_some() {
+            bail!("--gpu with --displacement: the GPU renderer draws the static scene only so far; drop --gpu to render the deformation on the CPU");
+        }
+        match selvedge_display::gpu::GpuContext::new() {
+            Ok(ctx) => {
+                let renderer = selvedge_display::gpu::GpuRenderer::new(&ctx)?;
+                let uploaded = selvedge_display::gpu::GpuModel::upload(&ctx, &model)?;
+                Some((ctx, renderer, uploaded))
+            }
+            Err(e) => {
+                eprintln!("warning: {e}; rendering on the CPU instead");
+                None
+            }
+        }
+    } else {
+        None
+    };
     let setup_seconds = clock.now().seconds_since(setup_start);
     let mut spr = 0.0;
     let mut stats = MapStats::default();
     let loop_start = clock.now();
     for f in &cams.frames {
         let t0 = clock.now();
-        let view = match &sampler {
-            Some(s) => {
+        let view = match (&sampler, &gpu) {
+            (Some(s), _) => {
                 let d = model.render_deformed(&f.camera, s, &opts);
                 stats.merge(&d.stats);
                 d.view
             }
-            None => model.render_view(&f.camera, &opts),
+            (None, Some((ctx, renderer, uploaded))) => renderer.render(ctx, &model, uploaded, &f.camera, &opts)?,
+            (None, None) => model.render_view(&f.camera, &opts),
         };
         let secs = clock.now().seconds_since(t0);
         let path = a.out.join(format!("{}.png", f.name));
@@ -161,15 +186,17 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         views: cams.frames.len(),
         seconds_per_view: clock.now().seconds_since(loop_start) / n,
         samples_per_ray: spr / n,
+        renderer: gpu.as_ref().map_or("cpu".to_string(), |g| format!("gpu: {}", g.0.adapter().name)),
         deformed,
     };
     if a.json {
         print_json(&summary)?;
     } else {
         eprintln!(
-            "rendered {} views to {} ({:.3} s/view, {:.1} samples/ray{})",
+            "rendered {} views to {} on the {} ({:.3} s/view, {:.1} samples/ray{})",
             summary.views,
             a.out.display(),
+            summary.renderer,
             summary.seconds_per_view,
             summary.samples_per_ray,
             if summary.deformed.is_some() { ", deformed" } else { "" }

@@ -1,0 +1,13 @@
+//! The wgpu renderer (DESIGN §6): a compute pass per frame over the trained model,
+//! uploaded once. [`GpuContext`] finds an adapter and opens a device (a real GPU or
+//! Mesa's lavapipe software Vulkan); [`GpuModel`] holds the model's buffers on it;
+//! [`GpuRenderer`] renders camera views with `shaders/render.wgsl`, writing only the
+//! per-frame uniform.
+
+mod context;
+mod model;
+mod renderer;
+
+pub use context::{AdapterSummary, GpuContext, GpuError};
+pub use model::GpuModel;
+pub use renderer::GpuRenderer;

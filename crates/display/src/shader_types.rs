@@ -1,0 +1,159 @@
+//! Rust mirrors of what the WGSL shaders in `shaders/` declare: the `#[repr(C)]` structs
+//! the CPU writes into uniform buffers, and the constants both sides must agree on. A
+//! test reads each shader with naga and checks every member offset, struct size and
+//! constant against these (DESIGN §1), so a change on one side cannot silently break
+//! the other.
+
+use bytemuck::{Pod, Zeroable};
+use wgpu::naga;
+
+/// Parses and validates WGSL with naga; the error is naga's report naming `path`, the
+/// line and the column (wgpu's own would name neither).
+pub fn validate_wgsl(src: &str, path: &str) -> Result<naga::Module, String> {
+    let module = naga::front::wgsl::parse_str(src).map_err(|e| e.emit_to_string_with_path(src, path))?;
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+        .validate(&module)
+        .map_err(|e| e.emit_to_string_with_path(src, path))?;
+    Ok(module)
+}
+
+/// The static renderer's WGSL source (`shaders/render.wgsl`).
+pub const RENDER_WGSL: &str = include_str!("../../../shaders/render.wgsl");
+/// Path of [`RENDER_WGSL`] relative to the workspace root, for error messages.
+pub const RENDER_WGSL_PATH: &str = "shaders/render.wgsl";
+
+/// Widest MLP layer and hash encoding the shader holds per invocation.
+pub const MAX_WIDTH: u32 = 64;
+/// Density MLP output width (log-density + 15 geometry features).
+pub const DENSITY_OUT: u32 = 16;
+/// Degree-4 spherical-harmonic coefficients.
+pub const SH_COEFFS: u32 = 16;
+/// Pixels per workgroup of the render kernel.
+pub const WORKGROUP_SIZE: u32 = 64;
+
+/// `RenderParams` of render.wgsl: the camera, the scene box, the sampling lattice and
+/// the shapes of the model, one uniform per frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct RenderParams {
+    /// Rows of the 3×4 camera-to-world matrix.
+    pub c2w: [[f32; 4]; 3],
+    /// fx, fy, cx, cy in pixels.
+    pub intrinsics: [f32; 4],
+    /// Width, height, hash-grid levels, features per level.
+    pub image: [u32; 4],
+    /// Scene box minimum corner, and the sampling step.
+    pub box_min: [f32; 4],
+    /// Scene box maximum corner, and the lattice offset in steps.
+    pub box_max: [f32; 4],
+    /// Unit-cube origin and edge length.
+    pub cube: [f32; 4],
+    /// Occupancy cells along x, y, z, and the most samples per ray.
+    pub occupancy: [u32; 4],
+    /// Occupancy cell edge, minimum colour weight, minimum transmittance, unused.
+    pub thresholds: [f32; 4],
+    /// Density MLP input and hidden widths, colour hidden width, colour hidden layers.
+    pub mlp: [u32; 4],
+    /// Offsets in floats of the density and colour weights in the weight buffer.
+    pub weight_offsets: [u32; 4],
+    /// First pass (1) or a later one (0), samples per pass, lattice points per pass, unused.
+    pub pass_info: [u32; 4],
+}
+
+/// Bit 31 of a ray's packed sample count: the ray is finished.
+pub const RAY_DONE: u32 = 0x8000_0000;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(src: &str, path: &str) -> naga::Module {
+        validate_wgsl(src, path).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn const_u32(module: &naga::Module, name: &str) -> u32 {
+        let c = module
+            .constants
+            .iter()
+            .find(|(_, c)| c.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("{RENDER_WGSL_PATH}: no constant {name}"))
+            .1;
+        match module.global_expressions[c.init] {
+            naga::Expression::Literal(naga::Literal::U32(v)) => v,
+            ref e => panic!("{RENDER_WGSL_PATH}: {name} is {e:?}, not a u32 literal"),
+        }
+    }
+
+    /// Every shader in shaders/ parses and validates; errors name the file and line.
+    #[test]
+    fn every_wgsl_file_validates() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shaders");
+        let mut n = 0;
+        for entry in std::fs::read_dir(dir).expect("shaders/") {
+            let path = entry.expect("entry").path();
+            if path.extension().is_some_and(|e| e == "wgsl") {
+                let src = std::fs::read_to_string(&path).expect("read");
+                parse(&src, &path.display().to_string());
+                n += 1;
+            }
+        }
+        assert!(n >= 1);
+    }
+
+    #[test]
+    fn a_shader_error_names_the_file_and_line() {
+        // A type error (caught while lowering) and a validation error (a missing return).
+        for (bad, line) in
+            [("fn f() -> u32 {\n    return 1.5;\n}\n", 2), ("\nfn g() -> u32 {\n    let x = 1u;\n}\n", 2)]
+        {
+            let text = validate_wgsl(bad, "shaders/bad.wgsl").expect_err("an error");
+            assert!(text.contains(&format!("shaders/bad.wgsl:{line}")), "{text}");
+        }
+    }
+
+    #[test]
+    fn render_params_mirror_matches_the_wgsl_struct() {
+        let module = parse(RENDER_WGSL, RENDER_WGSL_PATH);
+        let (_, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some("RenderParams"))
+            .expect("RenderParams in render.wgsl");
+        let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("RenderParams is not a struct") };
+        assert_eq!(*span as usize, std::mem::size_of::<RenderParams>(), "struct size");
+        let p = RenderParams::zeroed();
+        let base = &p as *const _ as usize;
+        let rust: [(&str, usize); 11] = [
+            ("c2w", &p.c2w as *const _ as usize - base),
+            ("intrinsics", &p.intrinsics as *const _ as usize - base),
+            ("image", &p.image as *const _ as usize - base),
+            ("box_min", &p.box_min as *const _ as usize - base),
+            ("box_max", &p.box_max as *const _ as usize - base),
+            ("cube", &p.cube as *const _ as usize - base),
+            ("occupancy", &p.occupancy as *const _ as usize - base),
+            ("thresholds", &p.thresholds as *const _ as usize - base),
+            ("mlp", &p.mlp as *const _ as usize - base),
+            ("weight_offsets", &p.weight_offsets as *const _ as usize - base),
+            ("pass_info", &p.pass_info as *const _ as usize - base),
+        ];
+        assert_eq!(members.len(), rust.len(), "member count");
+        for (m, (name, off)) in members.iter().zip(rust) {
+            assert_eq!(m.name.as_deref(), Some(name), "member order");
+            assert_eq!(m.offset as usize, off, "offset of {name}");
+        }
+    }
+
+    #[test]
+    fn shader_constants_match_the_rust_side() {
+        let module = parse(RENDER_WGSL, RENDER_WGSL_PATH);
+        assert_eq!(const_u32(&module, "MAX_WIDTH"), MAX_WIDTH);
+        assert_eq!(const_u32(&module, "DENSITY_OUT"), DENSITY_OUT);
+        assert_eq!(DENSITY_OUT as usize, selvedge_core::field::DENSITY_OUT);
+        assert_eq!(const_u32(&module, "SH_COEFFS"), SH_COEFFS);
+        assert_eq!(SH_COEFFS as usize, selvedge_core::field::sh::SH_COEFFS);
+        assert_eq!(const_u32(&module, "WORKGROUP_SIZE"), WORKGROUP_SIZE);
+        assert_eq!(const_u32(&module, "RAY_DONE"), RAY_DONE);
+        assert_eq!(const_u32(&module, "HASH_PRIME_1"), selvedge_core::field::HASH_PRIMES[1]);
+        assert_eq!(const_u32(&module, "HASH_PRIME_2"), selvedge_core::field::HASH_PRIMES[2]);
+    }
+}

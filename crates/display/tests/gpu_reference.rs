@@ -1,0 +1,108 @@
+//! The wgpu renderer against the CPU reference renderer on the same model: PSNR ≥ 45 dB
+//! (DESIGN §6, issue 5). Runs on whatever Vulkan adapter there is — lavapipe in CI; no
+//! adapter is a failure that says how to install one, never a skip.
+
+use glam::Vec3;
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+use selvedge_core::camera::{Aabb, Camera};
+use selvedge_core::config::{HashGridConfig, ModelConfig};
+use selvedge_core::metrics::psnr;
+use selvedge_core::model::NerfModel;
+use selvedge_core::render::{RenderOptions, RenderedView};
+use selvedge_display::gpu::{GpuContext, GpuModel, GpuRenderer};
+
+fn context() -> GpuContext {
+    GpuContext::new().unwrap_or_else(|e| panic!("the GPU tests need a Vulkan adapter: {e}"))
+}
+
+/// A small model whose field has structure at every scale: random hash features of
+/// order one and a density bias that puts a soft slab through the middle of the box,
+/// so rays see empty space, partial opacity and opaque surfaces.
+fn model(seed: u64, carve: bool) -> NerfModel {
+    let config = ModelConfig {
+        grid: HashGridConfig {
+            levels: 6,
+            features_per_level: 4,
+            log2_table_size: 12,
+            base_resolution: 4,
+            finest_resolution: 96,
+        },
+        density_hidden: 32,
+        colour_hidden: 32,
+        colour_layers: 2,
+        occupancy_resolution: 16,
+        steps_per_diagonal: 256,
+    };
+    let aabb = Aabb::new(Vec3::new(-1.0, -1.0, -0.5), Vec3::new(1.0, 1.0, 0.5));
+    let mut m = NerfModel::new(config, aabb, seed);
+    let mut rng = Pcg64::seed_from_u64(seed ^ 0xA5A5);
+    for v in m.field.grid.params.iter_mut() {
+        *v = rng.gen_range(-1.0..1.0);
+    }
+    if carve {
+        // Empty the cells of one half of the box so the marcher jumps over them.
+        let mut cells = Vec::new();
+        for i in 0..m.occupancy.len() {
+            let c = m.occupancy.coords(i);
+            if c[0] >= 8 {
+                cells.push(i as u32);
+            }
+        }
+        let dens = vec![1e6f32; cells.len()];
+        m.occupancy.fill(false);
+        m.occupancy.update(&cells, &dens, 0.5, 0.01, 0.01);
+    }
+    m
+}
+
+fn views() -> Vec<Camera> {
+    let mut v = Vec::new();
+    for (k, eye) in
+        [Vec3::new(0.0, 0.0, 3.0), Vec3::new(2.0, 1.0, 2.0), Vec3::new(-2.5, -0.5, 0.3), Vec3::new(0.0, 3.0, 0.01)]
+            .into_iter()
+            .enumerate()
+    {
+        v.push(Camera::look_at(eye, Vec3::ZERO, if k == 3 { Vec3::Z } else { Vec3::Y }, 0.9, 48, 40));
+    }
+    v
+}
+
+/// Premultiplied over mid-grey, so alpha and colour both count.
+fn over_grey(v: &RenderedView) -> Vec<f32> {
+    v.rgba.chunks_exact(4).flat_map(|p| [0, 1, 2].map(|c| p[c] * p[3] + 0.5 * (1.0 - p[3]))).collect()
+}
+
+#[test]
+fn gpu_views_match_the_cpu_reference() {
+    let ctx = context();
+    eprintln!("adapter: {:?}", ctx.adapter());
+    let renderer = GpuRenderer::new(&ctx).unwrap_or_else(|e| panic!("{e}"));
+    let opts = RenderOptions::default();
+    for (seed, carve) in [(1, false), (2, true)] {
+        let m = model(seed, carve);
+        let gpu = GpuModel::upload(&ctx, &m).unwrap_or_else(|e| panic!("{e}"));
+        for (k, cam) in views().iter().enumerate() {
+            let cpu = m.render_view(cam, &opts);
+            let got = renderer.render(&ctx, &m, &gpu, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+            let p = psnr(&over_grey(&got), &over_grey(&cpu)).unwrap();
+            let opaque = cpu.rgba.chunks_exact(4).filter(|p| p[3] > 0.5).count();
+            eprintln!("model {seed} (carved {carve}) view {k}: {p:.1} dB, {opaque} opaque pixels");
+            assert!(opaque > 20 && opaque < cpu.rgba.len() / 4, "view {k} should see both fabric and background");
+            assert!(p >= 45.0, "model {seed} view {k}: GPU vs CPU {p:.2} dB < 45");
+            let depth_err = got.depth.iter().zip(&cpu.depth).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            assert!(depth_err < 0.05, "depth differs by {depth_err}");
+        }
+    }
+}
+
+#[test]
+fn a_model_too_wide_for_the_shader_is_a_clear_error() {
+    let ctx = context();
+    let mut config = ModelConfig::default();
+    config.grid.log2_table_size = 10;
+    config.density_hidden = 128;
+    let m = NerfModel::new(config, Aabb::new(Vec3::splat(-1.0), Vec3::splat(1.0)), 3);
+    let err = GpuModel::upload(&ctx, &m).err().expect("128-wide hidden layer is rejected");
+    assert!(err.to_string().contains("128"), "{err}");
+}
