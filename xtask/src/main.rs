@@ -9,10 +9,13 @@
 //!   displacement evaluation and the deformation network against the solver.
 //! - `cargo xtask bench deform [--seconds S]`: a trained tapestry rendered deformed
 //!   against the generator's ground truth.
+//! - `cargo xtask bench display [--seconds S | --model M --data D]`: CPU and wgpu frame
+//!   times at 512² with the GPU's PSNR against the CPU.
 //! - `cargo xtask bench perception`: the 1 kHz perception pipeline with ten contacts —
 //!   CPU share, per-tick cost, real-time lateness, position and attitude error.
 
 mod bench_deform;
+mod bench_display;
 mod bench_perception;
 mod bench_physics;
 
@@ -30,11 +33,12 @@ fn main() -> Result<()> {
             Some("deform") => bench_deform::bench_deform(&root, &args[2..]),
             Some("physics") => bench_physics::bench_physics(&root, &args[2..]),
             Some("perception") => bench_perception::bench_perception(&root),
-            other => bail!("unknown benchmark {other:?}; available: nerf, deform, physics, perception"),
+            Some("display") => bench_display::bench_display(&root, &args[2..]),
+            other => bail!("unknown benchmark {other:?}; available: nerf, deform, physics, perception, display"),
         },
         Some("layering") => layering(&root),
         _ => {
-            eprintln!("usage: cargo xtask <ci | layering | bench nerf|deform|physics|perception [options]>");
+            eprintln!("usage: cargo xtask <ci | layering | bench nerf|deform|physics|perception|display [options]>");
             std::process::exit(2);
         }
     }
