@@ -12,3 +12,4 @@
 pub mod gpu;
 pub mod headless;
 pub mod shader_types;
+pub mod window;

@@ -22,6 +22,21 @@ pub const RENDER_WGSL: &str = include_str!("../../../shaders/render.wgsl");
 /// Path of [`RENDER_WGSL`] relative to the workspace root, for error messages.
 pub const RENDER_WGSL_PATH: &str = "shaders/render.wgsl";
 
+/// The window's blit shader (`shaders/blit.wgsl`).
+pub const BLIT_WGSL: &str = include_str!("../../../shaders/blit.wgsl");
+/// Path of [`BLIT_WGSL`] relative to the workspace root.
+pub const BLIT_WGSL_PATH: &str = "shaders/blit.wgsl";
+
+/// `BlitParams` of blit.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct BlitParams {
+    /// Image width, height; surface width, height.
+    pub size: [u32; 4],
+    /// Background colour (rgb), unused.
+    pub background: [f32; 4],
+}
+
 /// Widest MLP layer and hash encoding the shader holds per invocation.
 pub const MAX_WIDTH: u32 = 64;
 /// Density MLP output width (log-density + 15 geometry features).
@@ -141,6 +156,16 @@ mod tests {
             assert_eq!(m.name.as_deref(), Some(name), "member order");
             assert_eq!(m.offset as usize, off, "offset of {name}");
         }
+    }
+
+    #[test]
+    fn blit_params_mirror_matches_the_wgsl_struct() {
+        let module = parse(BLIT_WGSL, BLIT_WGSL_PATH);
+        let (_, ty) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some("BlitParams")).expect("BlitParams");
+        let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("BlitParams is not a struct") };
+        assert_eq!(*span as usize, std::mem::size_of::<BlitParams>());
+        let offsets: Vec<(Option<&str>, u32)> = members.iter().map(|m| (m.name.as_deref(), m.offset)).collect();
+        assert_eq!(offsets, [(Some("size"), 0), (Some("background"), 16)]);
     }
 
     #[test]

@@ -42,6 +42,8 @@ enum Command {
     Devices(cmd::devices::DevicesArgs),
     /// Record a real HID or serial device for a while into a recording file.
     Record(cmd::record::RecordArgs),
+    /// The station window: a view of a trained model rendered on the GPU.
+    View(cmd::view::ViewArgs),
     /// The whole pipeline on the built-in tapestry: scene, train, render, eval.
     Demo(cmd::demo::DemoArgs),
 }
@@ -66,6 +68,7 @@ fn main() -> ExitCode {
         Command::Record(a) => cmd::record::run(a),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::View(a) => cmd::view::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -132,6 +132,27 @@ fn pressed_tapestry_matches_its_ground_truth() {
         eprintln!("{}: GPU vs CPU {p:.1} dB", name.to_string_lossy());
         assert!(p >= 45.0, "{}: GPU vs CPU {p:.2} dB < 45", name.to_string_lossy());
     }
+    // The station window under Xvfb: its presented frame against the headless GPU render.
+    let shot = dir.path().join("window.png");
+    let xvfb = std::process::Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 320x240x24", env!("CARGO_BIN_EXE_selvedge"), "view", "--model", s(&model)])
+        .args(["--data", s(&scene), "--split", "deformed_test", "--view", "0", "--size", "96", "--frames", "3"])
+        .args(["--screenshot", s(&shot), "--json"])
+        .output()
+        .expect("xvfb-run is needed for the window test (apt-get install xvfb xauth)");
+    let out = String::from_utf8_lossy(&xvfb.stdout);
+    assert!(
+        xvfb.status.success(),
+        "selvedge view under Xvfb failed:\n{out}\n{}",
+        String::from_utf8_lossy(&xvfb.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_str(out.lines().last().expect("view JSON")).expect("JSON");
+    assert_eq!(report["report"]["frames"], 3, "{report}");
+    assert_eq!(report["report"]["screenshot"][1], true, "the screenshot is read from the presented surface: {report}");
+    let name = format!("{}.png", report["view"].as_str().expect("view name"));
+    let p = selvedge_core::metrics::psnr(&composite(&shot), &composite(&on_gpu.join(&name))).expect("same size");
+    eprintln!("window screenshot vs headless GPU render: {p:.1} dB");
+    assert!(p >= 40.0, "window screenshot vs headless render: {p:.2} dB");
     let (p_def, ssim_def) = eval(&scene, "deformed_test", &deformed);
     let (p_still, _) = eval(&scene, "deformed_test", &still);
     // Measured 29.4–29.9 dB per view (the model itself: ≈ 29.6 dB on the rest test views).

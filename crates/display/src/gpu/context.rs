@@ -47,6 +47,10 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     /// Limits granted.
     pub limits: wgpu::Limits,
+    /// The instance (windows make their surfaces from it).
+    pub instance: wgpu::Instance,
+    /// The adapter (surfaces are configured for it).
+    pub adapter: wgpu::Adapter,
     summary: AdapterSummary,
 }
 
@@ -95,7 +99,7 @@ impl GpuContext {
             })
             .await
             .map_err(|e| GpuError::Device { adapter: summary.name.clone(), message: e.to_string() })?;
-        Ok(Self { device, queue, limits, summary })
+        Ok(Self { device, queue, limits, instance, adapter, summary })
     }
 
     /// The adapter this context runs on.

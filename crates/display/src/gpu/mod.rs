@@ -10,4 +10,4 @@ mod renderer;
 
 pub use context::{AdapterSummary, GpuContext, GpuError};
 pub use model::GpuModel;
-pub use renderer::GpuRenderer;
+pub use renderer::{FrameTarget, GpuRenderer};

@@ -142,41 +142,26 @@ impl GpuRenderer {
         }
     }
 
-    /// Renders `camera`'s view of `model` (already uploaded as `gpu`).
-    pub fn render(
-        &self,
-        ctx: &GpuContext,
-        model: &NerfModel,
-        gpu: &GpuModel,
-        camera: &Camera,
-        opts: &RenderOptions,
-    ) -> Result<RenderedView, GpuError> {
+    /// Buffers for rendering `width`×`height` views of `gpu` (reuse them across frames).
+    pub fn target(&self, ctx: &GpuContext, gpu: &GpuModel, width: u32, height: u32) -> Result<FrameTarget, GpuError> {
         let device = &ctx.device;
-        let n = camera.width as u64 * camera.height as u64;
+        let n = width as u64 * height as u64;
         if n == 0 {
             return Err(GpuError::Operation("an empty image".into()));
         }
-        let rgba_bytes = n * 16;
-        let depth_bytes = n * 4;
-        if rgba_bytes > ctx.limits.max_storage_buffer_binding_size {
+        // The ray state (two vec4 per pixel) is the largest buffer.
+        if n * 32 > ctx.limits.max_storage_buffer_binding_size {
             return Err(GpuError::Operation(format!(
-                "{}×{}: the image buffer exceeds the adapter's storage limit",
-                camera.width, camera.height
+                "{width}×{height}: the ray-state buffer exceeds the adapter's storage limit"
             )));
         }
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let mut params = Self::params(model, gpu, camera, opts);
-        let (per_pass, points) = self.pass_sizes(gpu, params.occupancy[3]);
         let buffer = |label, size, usage| {
             device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
         };
         let out_usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
-        let read_usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
-        let rgba = buffer("rgba", rgba_bytes, out_usage);
-        let depth = buffer("depth", depth_bytes, out_usage);
+        let rgba = buffer("rgba", n * 16, out_usage);
+        let depth = buffer("depth", n * 4, out_usage);
         let state = buffer("ray state", n * 32, wgpu::BufferUsages::STORAGE);
-        let rgba_read = buffer("rgba readback", rgba_bytes, read_usage);
-        let depth_read = buffer("depth readback", depth_bytes, read_usage);
         let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("render"),
             layout: &self.layout,
@@ -191,6 +176,31 @@ impl GpuRenderer {
                 wgpu::BindGroupEntry { binding: 7, resource: state.as_entire_binding() },
             ],
         });
+        Ok(FrameTarget { rgba, depth, _state: state, bind, width, height })
+    }
+
+    /// Submits the passes that render `camera`'s view of `model` into `target` (the
+    /// camera's size must be the target's). Returns once the work is queued.
+    pub fn draw(
+        &self,
+        ctx: &GpuContext,
+        model: &NerfModel,
+        gpu: &GpuModel,
+        target: &FrameTarget,
+        camera: &Camera,
+        opts: &RenderOptions,
+    ) -> Result<(), GpuError> {
+        if (camera.width, camera.height) != (target.width, target.height) {
+            return Err(GpuError::Operation(format!(
+                "a {}×{} camera on a {}×{} target",
+                camera.width, camera.height, target.width, target.height
+            )));
+        }
+        let device = &ctx.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let mut params = Self::params(model, gpu, camera, opts);
+        let (per_pass, points) = self.pass_sizes(gpu, params.occupancy[3]);
+        let n = camera.width as u64 * camera.height as u64;
         let groups = n.div_ceil(WORKGROUP_SIZE as u64) as u32;
         // Every pass either takes `per_pass` samples of a ray or finishes it, except when a
         // ray passes over `points` lattice points without sampling; one pass per
@@ -204,7 +214,7 @@ impl GpuRenderer {
                 let mut cp = enc
                     .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("march"), timestamp_writes: None });
                 cp.set_pipeline(&self.march);
-                cp.set_bind_group(0, &bind, &[]);
+                cp.set_bind_group(0, &target.bind, &[]);
                 cp.dispatch_workgroups(groups, 1, 1);
             }
             ctx.queue.submit([enc.finish()]);
@@ -214,22 +224,70 @@ impl GpuRenderer {
             let mut cp =
                 enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("resolve"), timestamp_writes: None });
             cp.set_pipeline(&self.resolve);
-            cp.set_bind_group(0, &bind, &[]);
+            cp.set_bind_group(0, &target.bind, &[]);
             cp.dispatch_workgroups(groups, 1, 1);
         }
-        enc.copy_buffer_to_buffer(&rgba, 0, &rgba_read, 0, None);
-        enc.copy_buffer_to_buffer(&depth, 0, &depth_read, 0, None);
         ctx.queue.submit([enc.finish()]);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Operation(format!("render dispatch: {e}")));
         }
-        let rgba = read_back(ctx, &rgba_read)?;
-        let depth = read_back(ctx, &depth_read)?;
+        Ok(())
+    }
+
+    /// Renders `camera`'s view of `model` (already uploaded as `gpu`) and reads it back.
+    pub fn render(
+        &self,
+        ctx: &GpuContext,
+        model: &NerfModel,
+        gpu: &GpuModel,
+        camera: &Camera,
+        opts: &RenderOptions,
+    ) -> Result<RenderedView, GpuError> {
+        let target = self.target(ctx, gpu, camera.width, camera.height)?;
+        self.draw(ctx, model, gpu, &target, camera, opts)?;
+        target.read(ctx)
+    }
+}
+
+/// The buffers one view size renders into; the window's blit reads `rgba` directly.
+pub struct FrameTarget {
+    pub(crate) rgba: wgpu::Buffer,
+    depth: wgpu::Buffer,
+    _state: wgpu::Buffer,
+    bind: wgpu::BindGroup,
+    width: u32,
+    height: u32,
+}
+
+impl FrameTarget {
+    /// Width and height in pixels.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Reads the last drawn view back (waits for the GPU).
+    pub fn read(&self, ctx: &GpuContext) -> Result<RenderedView, GpuError> {
+        let device = &ctx.device;
+        let read_usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
+        let buffer = |label, size| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: read_usage,
+                mapped_at_creation: false,
+            })
+        };
+        let rgba_read = buffer("rgba readback", self.rgba.size());
+        let depth_read = buffer("depth readback", self.depth.size());
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        enc.copy_buffer_to_buffer(&self.rgba, 0, &rgba_read, 0, None);
+        enc.copy_buffer_to_buffer(&self.depth, 0, &depth_read, 0, None);
+        ctx.queue.submit([enc.finish()]);
         Ok(RenderedView {
-            width: camera.width,
-            height: camera.height,
-            rgba,
-            depth,
+            width: self.width,
+            height: self.height,
+            rgba: read_back(ctx, &rgba_read)?,
+            depth: read_back(ctx, &depth_read)?,
             density_samples: 0,
             colour_samples: 0,
         })

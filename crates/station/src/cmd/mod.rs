@@ -13,3 +13,4 @@ pub mod render;
 pub mod replay;
 pub mod scene;
 pub mod train;
+pub mod view;

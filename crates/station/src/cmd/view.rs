@@ -1,0 +1,89 @@
+//! `selvedge view`: the station window — one view of a trained model rendered on the GPU
+//! and shown in a winit window (512×512 by default, resizable, `--fullscreen`). With
+//! `--frames N` it closes after N frames, saving the last one with `--screenshot`.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use selvedge_core::camera::Camera;
+use selvedge_core::checkpoint;
+use selvedge_core::dataset::Dataset;
+use selvedge_core::render::RenderOptions;
+use selvedge_display::gpu::GpuContext;
+use selvedge_display::window::{show, WindowOptions};
+
+use crate::output::{parse_background, print_json};
+
+/// Arguments of `selvedge view`.
+#[derive(Args, Debug, Clone)]
+pub struct ViewArgs {
+    /// Trained model (safetensors).
+    #[arg(long)]
+    model: PathBuf,
+    /// Dataset folder whose camera to show.
+    #[arg(long)]
+    data: PathBuf,
+    /// Split the camera comes from.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Index of the camera in the split.
+    #[arg(long, default_value_t = 0)]
+    view: usize,
+    /// Window and image size in pixels (the camera is rescaled to it).
+    #[arg(long, default_value_t = 512)]
+    size: u32,
+    /// Borderless fullscreen.
+    #[arg(long)]
+    fullscreen: bool,
+    /// Close after this many frames.
+    #[arg(long)]
+    frames: Option<u32>,
+    /// Save the last presented frame as a PNG (with --frames).
+    #[arg(long)]
+    screenshot: Option<PathBuf>,
+    /// Background: white, black or r,g,b.
+    #[arg(long, default_value = "white")]
+    background: String,
+    /// Print a JSON summary.
+    #[arg(long)]
+    json: bool,
+}
+
+fn resized(c: &Camera, size: u32) -> Camera {
+    let (sx, sy) = (size as f32 / c.width as f32, size as f32 / c.height as f32);
+    Camera { fx: c.fx * sx, fy: c.fy * sy, cx: c.cx * sx, cy: c.cy * sy, width: size, height: size, ..*c }
+}
+
+/// Runs the command.
+pub fn run(a: ViewArgs) -> Result<()> {
+    if a.size == 0 || a.size > 8192 {
+        bail!("--size {}: must be 1..=8192", a.size);
+    }
+    if a.screenshot.is_some() && a.frames.is_none() {
+        bail!("--screenshot needs --frames N (the frame to save is the last one)");
+    }
+    let model = checkpoint::load(&a.model)?;
+    let cams = Dataset::load_cameras_only(&a.data, &a.split)
+        .with_context(|| format!("loading cameras of split {:?} of {}", a.split, a.data.display()))?;
+    let Some(frame) = cams.frames.get(a.view) else {
+        bail!("--view {}: split {:?} of {} has {} cameras", a.view, a.split, a.data.display(), cams.frames.len());
+    };
+    let camera = resized(&frame.camera, a.size);
+    let ctx = GpuContext::new()?;
+    let opts = WindowOptions {
+        size: [a.size, a.size],
+        fullscreen: a.fullscreen,
+        frames: a.frames,
+        screenshot: a.screenshot.clone(),
+        background: parse_background(&a.background)?,
+        title: format!("Selvedge — {}", frame.name),
+    };
+    let report = show(&ctx, &model, &camera, &RenderOptions::default(), &opts)?;
+    if a.json {
+        print_json(&serde_json::json!({"adapter": ctx.adapter(), "view": frame.name, "report": report}))?;
+    } else {
+        eprintln!("presented {} frames on {} ({})", report.frames, ctx.adapter().name, report.format);
+    }
+    Ok(())
+}
