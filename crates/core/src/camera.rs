@@ -61,6 +61,13 @@ impl Camera {
         Self::from_fov_x(c2w, angle_x, width, height)
     }
 
+    /// The same camera at `width`×`height` pixels: focal lengths and principal point
+    /// scaled per axis, so the view keeps its framing (stretched when the aspect changes).
+    pub fn resized(&self, width: u32, height: u32) -> Self {
+        let (sx, sy) = (width as f32 / self.width.max(1) as f32, height as f32 / self.height.max(1) as f32);
+        Camera { fx: self.fx * sx, fy: self.fy * sy, cx: self.cx * sx, cy: self.cy * sy, width, height, ..*self }
+    }
+
     /// Camera centre in world space.
     pub fn position(&self) -> Vec3 {
         Vec3::new(self.c2w[0][3], self.c2w[1][3], self.c2w[2][3])

@@ -12,11 +12,6 @@ use selvedge_core::render::{RenderOptions, RenderedView};
 use selvedge_display::gpu::{GpuContext, GpuModel, GpuRenderer};
 use selvedge_types::{Clock, MonotonicClock};
 
-fn resized(c: &Camera, size: u32) -> Camera {
-    let (sx, sy) = (size as f32 / c.width as f32, size as f32 / c.height as f32);
-    Camera { fx: c.fx * sx, fy: c.fy * sy, cx: c.cx * sx, cy: c.cy * sy, width: size, height: size, ..*c }
-}
-
 fn over_white(v: &RenderedView) -> Vec<f32> {
     v.rgba.chunks_exact(4).flat_map(|p| [0, 1, 2].map(|c| p[c] * p[3] + (1.0 - p[3]))).collect()
 }
@@ -39,7 +34,7 @@ fn main() {
     let size: u32 = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(512);
     let frames: usize = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(6);
     let cams = Dataset::load_cameras_only(std::path::Path::new(&args[2]), split).unwrap_or_else(|e| panic!("{e}"));
-    let views: Vec<Camera> = cams.frames.iter().cycle().take(frames).map(|f| resized(&f.camera, size)).collect();
+    let views: Vec<Camera> = cams.frames.iter().cycle().take(frames).map(|f| f.camera.resized(size, size)).collect();
     let opts = RenderOptions::default();
     let clock = MonotonicClock::new();
 

@@ -18,7 +18,7 @@ use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Fullscreen, Window, WindowId};
 
-use crate::gpu::{FrameTarget, GpuContext, GpuError, GpuModel, GpuRenderer};
+use crate::gpu::{read_bytes, FrameTarget, GpuContext, GpuError, GpuModel, GpuRenderer};
 use crate::shader_types::{validate_wgsl, BlitParams, BLIT_WGSL, BLIT_WGSL_PATH};
 
 /// How the window is shown.
@@ -288,15 +288,7 @@ impl App<'_> {
         let bgra = matches!(s.config.format, wgpu::TextureFormat::Bgra8Unorm | wgpu::TextureFormat::Bgra8UnormSrgb);
         let mut saved = None;
         if let Some((path, buf, row, w, h)) = readback {
-            let (tx, rx) = std::sync::mpsc::channel();
-            buf.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-                let _ = tx.send(r);
-            });
-            ctx.wait()?;
-            rx.recv()
-                .map_err(|_| GpuError::Operation("screenshot callback never ran".into()))?
-                .map_err(|e| GpuError::Operation(format!("screenshot: {e}")))?;
-            let data = buf.slice(..).get_mapped_range().map_err(|e| GpuError::Operation(format!("screenshot: {e}")))?;
+            let data = read_bytes(ctx, &buf)?;
             let mut px = Vec::with_capacity((w * h * 4) as usize);
             for y in 0..h as usize {
                 let line = &data[y * row as usize..y * row as usize + w as usize * 4];
@@ -308,8 +300,6 @@ impl App<'_> {
                     }
                 }
             }
-            drop(data);
-            buf.unmap();
             RgbaImage { width: w, height: h, data: px }
                 .save_png(&path)
                 .map_err(|e| GpuError::Operation(format!("{}: {e}", path.display())))?;

@@ -143,7 +143,6 @@ pub struct PerceptionPipeline {
     /// Time of the newest tick out, seconds.
     last_tick_s: f64,
     stats: PipelineStats,
-    scratch: Vec<InputFrame>,
 }
 
 impl PerceptionPipeline {
@@ -160,7 +159,6 @@ impl PerceptionPipeline {
             next_tick: 0,
             last_tick_s: f64::NEG_INFINITY,
             stats: PipelineStats::default(),
-            scratch: Vec::new(),
         })
     }
 
@@ -324,8 +322,7 @@ impl PerceptionPipeline {
 
     /// [`PerceptionPipeline::advance`] returning the frames.
     pub fn advance_to(&mut self, now: Timestamp) -> Vec<InputFrame> {
-        let mut out = std::mem::take(&mut self.scratch);
-        out.clear();
+        let mut out = Vec::new();
         self.advance(now, &mut out);
         out
     }

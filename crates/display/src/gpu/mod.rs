@@ -10,4 +10,5 @@ mod renderer;
 
 pub use context::{AdapterSummary, GpuContext, GpuError};
 pub use model::GpuModel;
+pub(crate) use renderer::read_bytes;
 pub use renderer::{FrameTarget, GpuRenderer};

@@ -294,8 +294,8 @@ impl FrameTarget {
     }
 }
 
-/// Maps a readback buffer and copies its floats out.
-fn read_back(ctx: &GpuContext, buf: &wgpu::Buffer) -> Result<Vec<f32>, GpuError> {
+/// Maps a `MAP_READ` buffer once the GPU is done, copies its bytes out and unmaps it.
+pub(crate) fn read_bytes(ctx: &GpuContext, buf: &wgpu::Buffer) -> Result<Vec<u8>, GpuError> {
     let (tx, rx) = std::sync::mpsc::channel();
     buf.slice(..).map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
@@ -305,8 +305,13 @@ fn read_back(ctx: &GpuContext, buf: &wgpu::Buffer) -> Result<Vec<f32>, GpuError>
         .map_err(|_| GpuError::Operation("the readback callback never ran".into()))?
         .map_err(|e| GpuError::Operation(format!("mapping the readback buffer: {e}")))?;
     let view = buf.slice(..).get_mapped_range().map_err(|e| GpuError::Operation(format!("readback: {e}")))?;
-    let out = bytemuck::cast_slice::<u8, f32>(&view).to_vec();
+    let out = view.to_vec();
     drop(view);
     buf.unmap();
     Ok(out)
+}
+
+/// [`read_bytes`] as floats.
+fn read_back(ctx: &GpuContext, buf: &wgpu::Buffer) -> Result<Vec<f32>, GpuError> {
+    Ok(bytemuck::pod_collect_to_vec::<u8, f32>(&read_bytes(ctx, buf)?))
 }

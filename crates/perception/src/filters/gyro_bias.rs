@@ -86,15 +86,9 @@ impl GyroBiasEstimator {
             while self.window.front().is_some_and(|f| t - f.0 > self.p.window_s) {
                 self.window.pop_front();
             }
-            self.at_rest = self.judge_rest(t);
-            if self.at_rest {
-                let n = self.window.len() as f64;
-                let mut mean = [0.0; 3];
-                for s in &self.window {
-                    for k in 0..3 {
-                        mean[k] += s.1[k] / n;
-                    }
-                }
+            let rest = self.rest_mean(t);
+            self.at_rest = rest.is_some();
+            if let Some(mean) = rest {
                 self.bias = Some(match self.bias {
                     None => mean,
                     Some(b) => {
@@ -108,12 +102,13 @@ impl GyroBiasEstimator {
         [gyro[0] - b[0], gyro[1] - b[1], gyro[2] - b[2]]
     }
 
-    fn judge_rest(&self, t: f64) -> bool {
-        let Some(first) = self.window.front() else { return false };
+    /// The window's mean gyro when the window is at rest, `None` otherwise.
+    fn rest_mean(&self, t: f64) -> Option<[f64; 3]> {
+        let first = self.window.front()?;
         // The window must really span `window_s` (at least 8 samples), so one still sample
         // after a gap is not "rest".
         if self.window.len() < 8 || t - first.0 < 0.9 * self.p.window_s {
-            return false;
+            return None;
         }
         let n = self.window.len() as f64;
         let mut mean = [0.0f64; 4];
@@ -135,7 +130,8 @@ impl GyroBiasEstimator {
             Some(b) => (0..3).all(|k| (mean[k] - b[k]).abs() < self.p.max_step_rad_s),
             None => mean[..3].iter().all(|m| m.abs() < self.p.max_bias_rad_s),
         };
-        near_bias && var[..3].iter().all(|&v| v < g2) && var[3] < self.p.accel_std_g * self.p.accel_std_g
+        let rest = near_bias && var[..3].iter().all(|&v| v < g2) && var[3] < self.p.accel_std_g * self.p.accel_std_g;
+        rest.then_some([mean[0], mean[1], mean[2]])
     }
 }
 

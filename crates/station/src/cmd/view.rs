@@ -6,7 +6,6 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use selvedge_core::camera::Camera;
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::render::RenderOptions;
@@ -50,11 +49,6 @@ pub struct ViewArgs {
     json: bool,
 }
 
-fn resized(c: &Camera, size: u32) -> Camera {
-    let (sx, sy) = (size as f32 / c.width as f32, size as f32 / c.height as f32);
-    Camera { fx: c.fx * sx, fy: c.fy * sy, cx: c.cx * sx, cy: c.cy * sy, width: size, height: size, ..*c }
-}
-
 /// Runs the command.
 pub fn run(a: ViewArgs) -> Result<()> {
     if a.size == 0 || a.size > 8192 {
@@ -69,7 +63,7 @@ pub fn run(a: ViewArgs) -> Result<()> {
     let Some(frame) = cams.frames.get(a.view) else {
         bail!("--view {}: split {:?} of {} has {} cameras", a.view, a.split, a.data.display(), cams.frames.len());
     };
-    let camera = resized(&frame.camera, a.size);
+    let camera = frame.camera.resized(a.size, a.size);
     let ctx = GpuContext::new()?;
     let opts = WindowOptions {
         size: [a.size, a.size],
