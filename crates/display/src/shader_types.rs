@@ -71,8 +71,32 @@ pub struct RenderParams {
     pub mlp: [u32; 4],
     /// Offsets in floats of the density and colour weights in the weight buffer.
     pub weight_offsets: [u32; 4],
-    /// First pass (1) or a later one (0), samples per pass, lattice points per pass, unused.
+    /// First pass (1) or a later one (0), work budget per pass, work per field sample,
+    /// unused (see render.wgsl's header).
     pub pass_info: [u32; 4],
+}
+
+/// `DeformParams` of render.wgsl: the sheet frame and how to read the rest offset and the
+/// displacement in `field_nodes`, written when the deformation changes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct DeformParams {
+    /// Sheet-frame origin, band half-thickness.
+    pub origin: [f32; 4],
+    /// World directions of s, t and the normal.
+    pub axes: [[f32; 4]; 3],
+    /// Width, height, edge margin, size max(width, height).
+    pub sheet: [f32; 4],
+    /// Deformed (1) or static (0); rest offset present; rest offset moves in plane; rest
+    /// offset or displacement moves in plane.
+    pub flags: [u32; 4],
+    /// Rest-offset nodes along s, t; first node; unused.
+    pub rest_grid: [u32; 4],
+    /// Displacement nodes along s, t; first node; unused.
+    pub u_grid: [u32; 4],
+    /// Newton acceptance rate, solve tolerance (m), largest resolved residual (m),
+    /// acceptance rate of the rest offset alone.
+    pub solve: [f32; 4],
 }
 
 /// Bit 31 of a ray's packed sample count: the ray is finished.
@@ -126,16 +150,26 @@ mod tests {
         }
     }
 
-    #[test]
-    fn render_params_mirror_matches_the_wgsl_struct() {
-        let module = parse(RENDER_WGSL, RENDER_WGSL_PATH);
+    /// Checks a WGSL struct's size and its members' names, order and offsets against
+    /// `rust` (name, offset) and the Rust size.
+    fn check_struct(module: &naga::Module, name: &str, size: usize, rust: &[(&str, usize)]) {
         let (_, ty) = module
             .types
             .iter()
-            .find(|(_, t)| t.name.as_deref() == Some("RenderParams"))
-            .expect("RenderParams in render.wgsl");
-        let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("RenderParams is not a struct") };
-        assert_eq!(*span as usize, std::mem::size_of::<RenderParams>(), "struct size");
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("{name} in {RENDER_WGSL_PATH}"));
+        let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("{name} is not a struct") };
+        assert_eq!(*span as usize, size, "{name}: struct size");
+        assert_eq!(members.len(), rust.len(), "{name}: member count");
+        for (m, (member, off)) in members.iter().zip(rust) {
+            assert_eq!(m.name.as_deref(), Some(*member), "{name}: member order");
+            assert_eq!(m.offset as usize, *off, "{name}: offset of {member}");
+        }
+    }
+
+    #[test]
+    fn render_params_mirror_matches_the_wgsl_struct() {
+        let module = parse(RENDER_WGSL, RENDER_WGSL_PATH);
         let p = RenderParams::zeroed();
         let base = &p as *const _ as usize;
         let rust: [(&str, usize); 11] = [
@@ -151,11 +185,24 @@ mod tests {
             ("weight_offsets", &p.weight_offsets as *const _ as usize - base),
             ("pass_info", &p.pass_info as *const _ as usize - base),
         ];
-        assert_eq!(members.len(), rust.len(), "member count");
-        for (m, (name, off)) in members.iter().zip(rust) {
-            assert_eq!(m.name.as_deref(), Some(name), "member order");
-            assert_eq!(m.offset as usize, off, "offset of {name}");
-        }
+        check_struct(&module, "RenderParams", std::mem::size_of::<RenderParams>(), &rust);
+    }
+
+    #[test]
+    fn deform_params_mirror_matches_the_wgsl_struct() {
+        let module = parse(RENDER_WGSL, RENDER_WGSL_PATH);
+        let p = DeformParams::zeroed();
+        let base = &p as *const _ as usize;
+        let rust: [(&str, usize); 7] = [
+            ("origin", &p.origin as *const _ as usize - base),
+            ("axes", &p.axes as *const _ as usize - base),
+            ("sheet", &p.sheet as *const _ as usize - base),
+            ("flags", &p.flags as *const _ as usize - base),
+            ("rest_grid", &p.rest_grid as *const _ as usize - base),
+            ("u_grid", &p.u_grid as *const _ as usize - base),
+            ("solve", &p.solve as *const _ as usize - base),
+        ];
+        check_struct(&module, "DeformParams", std::mem::size_of::<DeformParams>(), &rust);
     }
 
     #[test]
@@ -180,5 +227,7 @@ mod tests {
         assert_eq!(const_u32(&module, "RAY_DONE"), RAY_DONE);
         assert_eq!(const_u32(&module, "HASH_PRIME_1"), selvedge_core::field::HASH_PRIMES[1]);
         assert_eq!(const_u32(&module, "HASH_PRIME_2"), selvedge_core::field::HASH_PRIMES[2]);
+        assert_eq!(const_u32(&module, "MAX_SOLVE_ITERATIONS"), selvedge_core::deform::canonical_map::MAX_ITERATIONS);
+        assert_eq!(const_u32(&module, "MAX_HALVINGS"), selvedge_core::deform::canonical_map::MAX_HALVINGS);
     }
 }

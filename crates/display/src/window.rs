@@ -376,7 +376,7 @@ pub fn show(
 ) -> Result<WindowReport, GpuError> {
     let renderer = GpuRenderer::new(ctx)?;
     let gpu = GpuModel::upload(ctx, model)?;
-    let target = renderer.target(ctx, &gpu, camera.width, camera.height)?;
+    let target = renderer.target(ctx, camera.width, camera.height)?;
     renderer.draw(ctx, model, &gpu, &target, camera, render)?;
     ctx.wait()?;
     let event_loop = EventLoop::new().map_err(|e| {

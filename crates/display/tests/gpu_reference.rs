@@ -7,10 +7,12 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use selvedge_core::camera::{Aabb, Camera};
 use selvedge_core::config::{HashGridConfig, ModelConfig};
+use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::psnr;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::{RenderOptions, RenderedView};
-use selvedge_display::gpu::{GpuContext, GpuModel, GpuRenderer};
+use selvedge_display::gpu::{GpuContext, GpuDeformation, GpuModel, GpuRenderer};
+use selvedge_types::scene::{DisplacementField, SheetSpec};
 
 fn context() -> GpuContext {
     GpuContext::new().unwrap_or_else(|e| panic!("the GPU tests need a Vulkan adapter: {e}"))
@@ -56,6 +58,27 @@ fn model(seed: u64, carve: bool) -> NerfModel {
     m
 }
 
+/// [`model`] with only the cells of the slab |z| < 0.125 occupied: a thick "fabric" a
+/// press visibly moves.
+fn slab_model(seed: u64) -> NerfModel {
+    let mut m = model(seed, false);
+    // Denser than the random initialisation, so much of the slab is opaque.
+    for w in m.field.density.params.iter_mut() {
+        *w *= 2.5;
+    }
+    let cells: Vec<u32> = (0..m.occupancy.len())
+        .filter(|&i| {
+            let c = m.occupancy.coords(i);
+            (3..=4).contains(&c[2])
+        })
+        .map(|i| i as u32)
+        .collect();
+    let dens = vec![1e6f32; cells.len()];
+    m.occupancy.fill(false);
+    m.occupancy.update(&cells, &dens, 0.5, 0.01, 0.01);
+    m
+}
+
 fn views() -> Vec<Camera> {
     let mut v = Vec::new();
     for (k, eye) in
@@ -94,6 +117,100 @@ fn gpu_views_match_the_cpu_reference() {
             assert!(depth_err < 0.05, "depth differs by {depth_err}");
         }
     }
+}
+
+/// A 1.0 m × 1.4 m sheet through the middle of the model's box, facing +z, with a band
+/// thick enough to hold much of the random field.
+fn sheet() -> SheetSpec {
+    SheetSpec {
+        width_m: 1.0,
+        height_m: 1.4,
+        origin_m: [-0.5, -0.7, 0.0],
+        s_axis: [1.0, 0.0, 0.0],
+        t_axis: [0.0, 1.0, 0.0],
+        band_m: 0.13,
+        rest_offset: None,
+    }
+}
+
+fn field(sheet: &SheetSpec, n: usize, f: impl FnMut(f64, f64) -> [f64; 3]) -> DisplacementField {
+    DisplacementField::from_fn(n, (n as f64 * 1.4) as usize, sheet.width_m, sheet.height_m, f)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A deep press (0.15 m, radius 0.35 m) with an in-plane pull towards its centre, so the
+/// in-plane solve, the vacated band and the turned view directions all matter.
+fn press(sheet: &SheetSpec) -> DisplacementField {
+    field(sheet, 41, |s, t| {
+        let (ds, dt, r) = (s - 0.5, t - 0.7, 0.35);
+        let q = 1.0 - (ds * ds + dt * dt) / (r * r);
+        if q <= 0.0 {
+            return [0.0; 3];
+        }
+        let b = q * q;
+        [-0.04 * b * ds / r, -0.04 * b * dt / r, -0.15 * b]
+    })
+}
+
+#[test]
+fn deformed_gpu_views_match_the_cpu_reference() {
+    let ctx = context();
+    let renderer = GpuRenderer::new(&ctx).unwrap_or_else(|e| panic!("{e}"));
+    let opts = RenderOptions::default();
+    let m = slab_model(4);
+    let gpu = GpuModel::upload(&ctx, &m).unwrap_or_else(|e| panic!("{e}"));
+    let sh = sheet();
+    // Folds at rest, one with an in-plane part: the rest offset's own solve runs too.
+    let folds = field(&sh, 33, |s, t| [0.01 * (7.0 * t).sin(), 0.0, 0.03 * (9.0 * s + t).cos()]);
+    for (name, rest) in [("flat", None), ("folded", Some(folds))] {
+        let rest = RestSheet::new(&sh, rest).unwrap_or_else(|e| panic!("{e}"));
+        let u = press(&sh);
+        let map = rest.deform(&u, "press").unwrap_or_else(|e| panic!("{e}"));
+        assert!(map.convergence().contraction);
+        let sampler = m.deformed_sampler(&map);
+        let deformation = GpuDeformation::upload(&ctx, &sampler).unwrap_or_else(|e| panic!("{e}"));
+        for (k, cam) in views().iter().enumerate() {
+            let cpu = m.render_deformed(cam, &sampler, &opts);
+            assert!(cpu.stats.fabric > 0 && cpu.stats.vacated > 0, "{name} view {k}: {:?}", cpu.stats);
+            let got =
+                renderer.render_deformed(&ctx, &m, &gpu, &deformation, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+            let p = psnr(&over_grey(&got), &over_grey(&cpu.view)).unwrap();
+            // The press must show: the deformed image is not the static one.
+            let still = m.render_view(cam, &opts);
+            let moved = psnr(&over_grey(&still), &over_grey(&cpu.view)).unwrap();
+            eprintln!("{name} rest, view {k}: GPU vs CPU {p:.1} dB (deformed vs static {moved:.1} dB)");
+            assert!(moved < 45.0, "{name} view {k}: the press hardly changes the image ({moved:.1} dB)");
+            assert!(p >= 45.0, "{name} rest, view {k}: GPU vs CPU {p:.2} dB < 45");
+        }
+    }
+}
+
+#[test]
+fn a_deformation_update_rewrites_the_buffers_in_place() {
+    let ctx = context();
+    let renderer = GpuRenderer::new(&ctx).unwrap_or_else(|e| panic!("{e}"));
+    let opts = RenderOptions::default();
+    let m = model(5, true);
+    let gpu = GpuModel::upload(&ctx, &m).unwrap_or_else(|e| panic!("{e}"));
+    let sh = sheet();
+    let rest = RestSheet::new(&sh, None).unwrap_or_else(|e| panic!("{e}"));
+    let zero = field(&sh, 41, |_, _| [0.0; 3]);
+    let u = press(&sh);
+    let zero_map = rest.deform(&zero, "zero").unwrap_or_else(|e| panic!("{e}"));
+    let press_map = rest.deform(&u, "press").unwrap_or_else(|e| panic!("{e}"));
+    let (zero_s, press_s) = (m.deformed_sampler(&zero_map), m.deformed_sampler(&press_map));
+    let mut deformation = GpuDeformation::upload(&ctx, &zero_s).unwrap_or_else(|e| panic!("{e}"));
+    let cam = &views()[1];
+    // A zero displacement renders the static image.
+    let flat = renderer.render_deformed(&ctx, &m, &gpu, &deformation, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let still = renderer.render(&ctx, &m, &gpu, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let p = psnr(&over_grey(&flat), &over_grey(&still)).unwrap();
+    assert!(p >= 60.0, "zero displacement vs static: {p:.1} dB");
+    deformation.update(&ctx, &press_s).unwrap_or_else(|e| panic!("{e}"));
+    let pressed = renderer.render_deformed(&ctx, &m, &gpu, &deformation, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let cpu = m.render_deformed(cam, &press_s, &opts);
+    let p = psnr(&over_grey(&pressed), &over_grey(&cpu.view)).unwrap();
+    assert!(p >= 45.0, "after update: GPU vs CPU {p:.1} dB");
 }
 
 #[test]

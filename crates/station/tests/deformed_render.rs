@@ -132,6 +132,32 @@ fn pressed_tapestry_matches_its_ground_truth() {
         eprintln!("{}: GPU vs CPU {p:.1} dB", name.to_string_lossy());
         assert!(p >= 45.0, "{}: GPU vs CPU {p:.2} dB < 45", name.to_string_lossy());
     }
+    // The pressed views on the GPU against the CPU's deformed renders.
+    let deformed_gpu = dir.path().join("deformed_gpu");
+    let out = selvedge(&[
+        "render",
+        "--model",
+        s(&model),
+        "--data",
+        s(&scene),
+        "--split",
+        "deformed_test",
+        "--out",
+        s(&deformed_gpu),
+        "--displacement",
+        s(&field),
+        "--gpu",
+        "--json",
+    ]);
+    let summary: serde_json::Value = serde_json::from_str(out.lines().last().expect("summary")).expect("JSON");
+    assert!(summary["renderer"].as_str().unwrap_or("").starts_with("gpu:"), "{summary}");
+    for entry in std::fs::read_dir(&deformed).expect("deformed renders") {
+        let name = entry.expect("entry").file_name();
+        let (a, b) = (composite(&deformed.join(&name)), composite(&deformed_gpu.join(&name)));
+        let p = selvedge_core::metrics::psnr(&a, &b).expect("same size");
+        eprintln!("{} pressed: GPU vs CPU {p:.1} dB", name.to_string_lossy());
+        assert!(p >= 45.0, "{} pressed: GPU vs CPU {p:.2} dB < 45", name.to_string_lossy());
+    }
     // The station window under Xvfb: its presented frame against the headless GPU render.
     let shot = dir.path().join("window.png");
     let xvfb = std::process::Command::new("xvfb-run")

@@ -45,10 +45,10 @@ use super::polar::polar_decomposition;
 pub const RESIDUAL_TOLERANCE: f64 = 1e-6;
 /// Residual the solve iterates down to, as a fraction of the sheet size.
 const SOLVE_TOLERANCE: f64 = 1e-11;
-/// Most iterations of the in-plane solve.
-const MAX_ITERATIONS: u32 = 60;
+/// Most iterations of the in-plane solve (the GPU renderer uses the same bound).
+pub const MAX_ITERATIONS: u32 = 60;
 /// Most halvings of a Newton step when neither it nor the fixed-point step helps.
-const MAX_HALVINGS: u32 = 12;
+pub const MAX_HALVINGS: u32 = 12;
 
 /// Why a deformation could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -175,7 +175,7 @@ impl SlopeBounds {
     }
 
     /// A bound on the in-plane Jacobian's spectral norm (its Frobenius norm).
-    fn in_plane_norm(&self) -> f64 {
+    pub fn in_plane_norm(&self) -> f64 {
         (self.d_ds[0].powi(2) + self.d_dt[0].powi(2) + self.d_ds[1].powi(2) + self.d_dt[1].powi(2)).sqrt()
     }
 }

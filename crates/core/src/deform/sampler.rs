@@ -124,6 +124,12 @@ impl<'a> DeformedSampler<'a> {
         self.marked
     }
 
+    /// The marked cells as bits, in the occupancy grid's layout (bit i % 64 of word
+    /// i / 64 is cell i): what the GPU renderer uploads.
+    pub fn marked_words(&self) -> &[u64] {
+        &self.mask
+    }
+
     /// Whether cell index `i` may meet a band.
     #[inline(always)]
     pub fn is_marked(&self, i: usize) -> bool {

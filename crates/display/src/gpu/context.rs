@@ -3,6 +3,10 @@
 
 use std::time::Duration;
 
+/// Storage buffers render.wgsl binds (model, outputs, ray state, deformation, counter);
+/// every desktop Vulkan driver and lavapipe allow far more than WebGPU's default of 8.
+pub const STORAGE_BUFFERS: u32 = 10;
+
 /// Why the GPU path is unavailable or failed.
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {
@@ -84,8 +88,17 @@ impl GpuContext {
             software: info.device_type == wgpu::DeviceType::Cpu,
         };
         let supported = adapter.limits();
+        if supported.max_storage_buffers_per_shader_stage < STORAGE_BUFFERS {
+            return Err(GpuError::Device {
+                adapter: info.name.clone(),
+                message: format!(
+                    "it allows {} storage buffers per shader stage; the renderer binds {STORAGE_BUFFERS}",
+                    supported.max_storage_buffers_per_shader_stage
+                ),
+            });
+        }
         let limits = wgpu::Limits {
-            max_storage_buffers_per_shader_stage: 8,
+            max_storage_buffers_per_shader_stage: STORAGE_BUFFERS,
             max_storage_buffer_binding_size: supported.max_storage_buffer_binding_size,
             max_buffer_size: supported.max_buffer_size,
             ..wgpu::Limits::downlevel_defaults()

@@ -2,13 +2,16 @@
 //! uploaded once. [`GpuContext`] finds an adapter and opens a device (a real GPU or
 //! Mesa's lavapipe software Vulkan); [`GpuModel`] holds the model's buffers on it;
 //! [`GpuRenderer`] renders camera views with `shaders/render.wgsl`, writing only the
-//! per-frame uniform.
+//! per-frame uniform; [`GpuDeformation`] holds a deformation of the fabric (rewritten in
+//! place when physics sends a new one).
 
 mod context;
+mod deformation;
 mod model;
 mod renderer;
 
 pub use context::{AdapterSummary, GpuContext, GpuError};
+pub use deformation::GpuDeformation;
 pub use model::GpuModel;
 pub(crate) use renderer::read_bytes;
 pub use renderer::{FrameTarget, GpuRenderer};

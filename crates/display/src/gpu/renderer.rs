@@ -1,12 +1,13 @@
-//! The render pipeline of `shaders/render.wgsl`: one compute dispatch per view, the
-//! result read back as a [`RenderedView`] (the same type the CPU reference renderer
-//! returns, so both go through one PNG writer and one metric).
+//! The render pipeline of `shaders/render.wgsl`: `march` passes until every ray is done,
+//! then `resolve`; the result read back as a [`RenderedView`] (the same type the CPU
+//! reference renderer returns, so both go through one PNG writer and one metric).
 
 use selvedge_core::camera::Camera;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::{RenderOptions, RenderedView, MIN_TRANSMITTANCE};
 
 use super::context::{GpuContext, GpuError};
+use super::deformation::GpuDeformation;
 use super::model::GpuModel;
 use crate::shader_types::{validate_wgsl, RenderParams, RENDER_WGSL, RENDER_WGSL_PATH, WORKGROUP_SIZE};
 
@@ -17,14 +18,19 @@ pub struct GpuRenderer {
     layout: wgpu::BindGroupLayout,
     uniform: wgpu::Buffer,
     software: bool,
+    undeformed: GpuDeformation,
 }
 
-/// llvmpipe stops an outermost shader loop, nested loops included, after 65535
-/// iterations; a pass stays well under that.
-const SOFTWARE_LOOP_BUDGET: u64 = 40_000;
-/// Lattice points a ray may visit per pass on software adapters (passed-over points cost
-/// one loop iteration each).
-const SOFTWARE_LATTICE_POINTS: u32 = 16_384;
+/// llvmpipe stops a SIMD group's shader after 65535 loop iterations in all, the
+/// lanes' divergent ones included; a pass's iterations stay well under that.
+const SOFTWARE_LOOP_BUDGET: u64 = 60_000;
+/// Lanes of one llvmpipe SIMD group (256-bit vectors of f32): divergent walks add up.
+const SOFTWARE_SIMD_LANES: u64 = 8;
+/// Walking work (lattice points and in-plane iterations) per lane and pass.
+const SOFTWARE_WALK_BUDGET: u32 = 2_000;
+/// The most one lattice point can add past the walking budget: two in-plane solves of
+/// 60 iterations with 12 halvings each.
+const WORST_POINT_WORK: u64 = 2 * 60 * 13 + 1;
 
 fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
@@ -71,6 +77,19 @@ impl GpuRenderer {
                 storage_entry(5, false),
                 storage_entry(6, false),
                 storage_entry(7, false),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 8,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                storage_entry(9, true),
+                storage_entry(10, true),
+                storage_entry(11, false),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -98,27 +117,34 @@ impl GpuRenderer {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Operation(format!("creating the render pipeline: {e}")));
         }
-        Ok(Self { march, resolve, layout, uniform, software: ctx.adapter().software })
+        let undeformed = GpuDeformation::none(ctx);
+        Ok(Self { march, resolve, layout, uniform, software: ctx.adapter().software, undeformed })
     }
 
-    /// Samples per ray per pass, and lattice points per pass: all of a ray in one pass on
-    /// a hardware GPU; on lavapipe as many as keep a pass's loop iterations under its cap.
-    fn pass_sizes(&self, gpu: &GpuModel, max_samples: u32) -> (u32, u32) {
+    /// Walking work and samples per pass: unlimited on a hardware GPU (one pass); on
+    /// lavapipe what keeps a SIMD group's loop iterations under its cap — every lane's
+    /// walk, plus per sample the loop iterations of the encoding, both MLPs and the
+    /// polar decomposition (one sample per outer iteration, evaluated by all lanes at
+    /// once).
+    fn pass_work(&self, gpu: &GpuModel) -> (u32, u32) {
         if !self.software {
-            return (max_samples.max(1), u32::MAX);
+            return (u32::MAX, u32::MAX);
         }
         let s = gpu.shape;
         let (l, f) = (s.levels as u64, s.features as u64);
         let (din, dh) = (s.density_in as u64, s.density_hidden as u64);
         let (ch, cl) = (s.colour_hidden as u64, s.colour_layers as u64);
         let colour_in = 31u64;
-        let per_sample = l * (f + 8 * (f + 1))
+        let per_sample = l * (1 + f + 8 * (f + 1))
             + dh * (din + 1)
             + 16 * (dh + 1)
             + 16
-            + if cl > 0 { ch * (colour_in + 1) + (cl - 1) * ch * (ch + 1) + cl * ch + ch } else { colour_in };
-        let samples = (SOFTWARE_LOOP_BUDGET.saturating_sub(SOFTWARE_LATTICE_POINTS as u64) / per_sample.max(1)).max(1);
-        (samples.min(max_samples.max(1) as u64) as u32, SOFTWARE_LATTICE_POINTS)
+            + if cl > 0 { ch * (colour_in + 1) + (cl - 1) * ch * (ch + 1) + cl * ch + ch } else { colour_in }
+            + 16 // polar decomposition
+            + 2; // the two loops' own back edges
+        let walks = SOFTWARE_SIMD_LANES * (SOFTWARE_WALK_BUDGET as u64 + WORST_POINT_WORK);
+        let samples = (SOFTWARE_LOOP_BUDGET.saturating_sub(walks) / per_sample).max(1);
+        (SOFTWARE_WALK_BUDGET, samples.min(u32::MAX as u64) as u32)
     }
 
     /// The uniform for one view of `model`.
@@ -142,8 +168,8 @@ impl GpuRenderer {
         }
     }
 
-    /// Buffers for rendering `width`×`height` views of `gpu` (reuse them across frames).
-    pub fn target(&self, ctx: &GpuContext, gpu: &GpuModel, width: u32, height: u32) -> Result<FrameTarget, GpuError> {
+    /// Buffers for rendering `width`×`height` views (reuse them across frames).
+    pub fn target(&self, ctx: &GpuContext, width: u32, height: u32) -> Result<FrameTarget, GpuError> {
         let device = &ctx.device;
         let n = width as u64 * height as u64;
         if n == 0 {
@@ -159,33 +185,41 @@ impl GpuRenderer {
             device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
         };
         let out_usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
-        let rgba = buffer("rgba", n * 16, out_usage);
-        let depth = buffer("depth", n * 4, out_usage);
-        let state = buffer("ray state", n * 32, wgpu::BufferUsages::STORAGE);
-        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("render"),
-            layout: &self.layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: self.uniform.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: gpu.table.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: gpu.levels.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: gpu.weights.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 4, resource: gpu.occupancy.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 5, resource: rgba.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 6, resource: depth.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 7, resource: state.as_entire_binding() },
-            ],
-        });
-        Ok(FrameTarget { rgba, depth, _state: state, bind, width, height })
+        Ok(FrameTarget {
+            rgba: buffer("rgba", n * 16, out_usage),
+            depth: buffer("depth", n * 4, out_usage),
+            state: buffer("ray state", n * 32, wgpu::BufferUsages::STORAGE),
+            active: buffer("active rays", 4, out_usage | wgpu::BufferUsages::COPY_DST),
+            active_read: buffer("active rays readback", 4, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
+            width,
+            height,
+        })
     }
 
-    /// Submits the passes that render `camera`'s view of `model` into `target` (the
-    /// camera's size must be the target's). Returns once the work is queued.
+    /// Submits the passes that render `camera`'s view of the canonical (undeformed) scene
+    /// into `target` (the camera's size must be the target's); returns once the last pass
+    /// is queued.
     pub fn draw(
         &self,
         ctx: &GpuContext,
         model: &NerfModel,
         gpu: &GpuModel,
+        target: &FrameTarget,
+        camera: &Camera,
+        opts: &RenderOptions,
+    ) -> Result<(), GpuError> {
+        self.draw_deformed(ctx, model, gpu, &self.undeformed, target, camera, opts)
+    }
+
+    /// [`GpuRenderer::draw`] of the scene deformed as `deformation` says (uploaded from a
+    /// `DeformedSampler` of the same model).
+    #[allow(clippy::too_many_arguments)]
+    pub fn draw_deformed(
+        &self,
+        ctx: &GpuContext,
+        model: &NerfModel,
+        gpu: &GpuModel,
+        deformation: &GpuDeformation,
         target: &FrameTarget,
         camera: &Camera,
         opts: &RenderOptions,
@@ -198,33 +232,67 @@ impl GpuRenderer {
         }
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("render"),
+            layout: &self.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: self.uniform.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: gpu.table.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: gpu.levels.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: gpu.weights.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: gpu.occupancy.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: target.rgba.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 6, resource: target.depth.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 7, resource: target.state.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 8, resource: deformation.params.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 9, resource: deformation.nodes.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 10, resource: deformation.marked.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 11, resource: target.active.as_entire_binding() },
+            ],
+        });
         let mut params = Self::params(model, gpu, camera, opts);
-        let (per_pass, points) = self.pass_sizes(gpu, params.occupancy[3]);
+        let (walk, samples) = self.pass_work(gpu);
         let n = camera.width as u64 * camera.height as u64;
         let groups = n.div_ceil(WORKGROUP_SIZE as u64) as u32;
-        // Every pass either takes `per_pass` samples of a ray or finishes it, except when a
-        // ray passes over `points` lattice points without sampling; one pass per
-        // `per_pass` samples plus a margin covers every ray.
-        let passes = params.occupancy[3].div_ceil(per_pass) + 2;
-        for pass in 0..passes {
-            params.pass_info = [u32::from(pass == 0), per_pass, points, 0];
+        // Every pass moves every unfinished ray on by at least one lattice point.
+        let march = model.march_params();
+        let extent = model.aabb.size().length();
+        let max_passes = (extent / march.step).ceil().min(1e7) as u32 + 2;
+        let mut pass = 0u32;
+        loop {
+            params.pass_info = [u32::from(pass == 0), walk, samples, 0];
             ctx.queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&params));
+            ctx.queue.write_buffer(&target.active, 0, bytemuck::bytes_of(&0u32));
             let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("march") });
             {
                 let mut cp = enc
                     .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("march"), timestamp_writes: None });
                 cp.set_pipeline(&self.march);
-                cp.set_bind_group(0, &target.bind, &[]);
+                cp.set_bind_group(0, &bind, &[]);
                 cp.dispatch_workgroups(groups, 1, 1);
             }
+            enc.copy_buffer_to_buffer(&target.active, 0, &target.active_read, 0, None);
             ctx.queue.submit([enc.finish()]);
+            pass += 1;
+            let active = u32::from_le_bytes(
+                read_bytes(ctx, &target.active_read)?
+                    .get(..4)
+                    .and_then(|b| b.try_into().ok())
+                    .ok_or_else(|| GpuError::Operation("short active-ray readback".into()))?,
+            );
+            if active == 0 {
+                break;
+            }
+            if pass >= max_passes {
+                return Err(GpuError::Operation(format!("{active} rays still marching after {pass} passes")));
+            }
         }
         let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("resolve") });
         {
             let mut cp =
                 enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("resolve"), timestamp_writes: None });
             cp.set_pipeline(&self.resolve);
-            cp.set_bind_group(0, &target.bind, &[]);
+            cp.set_bind_group(0, &bind, &[]);
             cp.dispatch_workgroups(groups, 1, 1);
         }
         ctx.queue.submit([enc.finish()]);
@@ -243,8 +311,23 @@ impl GpuRenderer {
         camera: &Camera,
         opts: &RenderOptions,
     ) -> Result<RenderedView, GpuError> {
-        let target = self.target(ctx, gpu, camera.width, camera.height)?;
+        let target = self.target(ctx, camera.width, camera.height)?;
         self.draw(ctx, model, gpu, &target, camera, opts)?;
+        target.read(ctx)
+    }
+
+    /// [`GpuRenderer::render`] of the deformed scene.
+    pub fn render_deformed(
+        &self,
+        ctx: &GpuContext,
+        model: &NerfModel,
+        gpu: &GpuModel,
+        deformation: &GpuDeformation,
+        camera: &Camera,
+        opts: &RenderOptions,
+    ) -> Result<RenderedView, GpuError> {
+        let target = self.target(ctx, camera.width, camera.height)?;
+        self.draw_deformed(ctx, model, gpu, deformation, &target, camera, opts)?;
         target.read(ctx)
     }
 }
@@ -253,8 +336,9 @@ impl GpuRenderer {
 pub struct FrameTarget {
     pub(crate) rgba: wgpu::Buffer,
     depth: wgpu::Buffer,
-    _state: wgpu::Buffer,
-    bind: wgpu::BindGroup,
+    state: wgpu::Buffer,
+    active: wgpu::Buffer,
+    active_read: wgpu::Buffer,
     width: u32,
     height: u32,
 }

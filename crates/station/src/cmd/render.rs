@@ -58,7 +58,7 @@ pub struct DeformedSummary {
     pub mapped_cells: usize,
     /// Seconds spent preparing the deformation (once for all views).
     pub setup_seconds: f64,
-    /// Sample tallies over all views.
+    /// Sample tallies over all views (the CPU renderer counts them; zero on the GPU).
     pub samples: MapStats,
 }
 
@@ -117,14 +117,15 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     };
     let sampler = map.as_ref().map(|(_, m)| model.deformed_sampler(m));
     let gpu = if a.gpu {
-        if a.displacement.is_some() {
-            bail!("--gpu with --displacement: the GPU renderer draws the static scene only so far; drop --gpu to render the deformation on the CPU");
-        }
         match selvedge_display::gpu::GpuContext::new() {
             Ok(ctx) => {
                 let renderer = selvedge_display::gpu::GpuRenderer::new(&ctx)?;
                 let uploaded = selvedge_display::gpu::GpuModel::upload(&ctx, &model)?;
-                Some((ctx, renderer, uploaded))
+                let deformation = match &sampler {
+                    Some(s) => Some(selvedge_display::gpu::GpuDeformation::upload(&ctx, s)?),
+                    None => None,
+                };
+                Some((ctx, renderer, uploaded, deformation))
             }
             Err(e) => {
                 eprintln!("warning: {e}; rendering on the CPU instead");
@@ -141,12 +142,15 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     for f in &cams.frames {
         let t0 = clock.now();
         let view = match (&sampler, &gpu) {
-            (Some(s), _) => {
+            (_, Some((ctx, renderer, uploaded, Some(d)))) => {
+                renderer.render_deformed(ctx, &model, uploaded, d, &f.camera, &opts)?
+            }
+            (_, Some((ctx, renderer, uploaded, None))) => renderer.render(ctx, &model, uploaded, &f.camera, &opts)?,
+            (Some(s), None) => {
                 let d = model.render_deformed(&f.camera, s, &opts);
                 stats.merge(&d.stats);
                 d.view
             }
-            (None, Some((ctx, renderer, uploaded))) => renderer.render(ctx, &model, uploaded, &f.camera, &opts)?,
             (None, None) => model.render_view(&f.camera, &opts),
         };
         let secs = clock.now().seconds_since(t0);
