@@ -35,6 +35,11 @@ const HASH_PRIME_2: u32 = 805459861u;
 const WORKGROUP_SIZE: u32 = 64u;
 // A ray is finished (bit 31 of its packed sample count).
 const RAY_DONE: u32 = 0x80000000u;
+// Compositing weight above which a sample belongs to a ray's key interval
+// (render.rs KEY_WEIGHT).
+const KEY_WEIGHT: f32 = 1e-3;
+// Words of ray state per ray (vec4s).
+const STATE_WORDS: u32 = 4u;
 
 struct RenderParams {
     // Rows of the 3×4 camera-to-world matrix (rotation | translation), OpenGL axes.
@@ -57,7 +62,8 @@ struct RenderParams {
     mlp: vec4<u32>,
     // Offsets (in floats) of the density and colour MLP weights in `weights`, unused ×2.
     weight_offsets: vec4<u32>,
-    // First pass (1) or a later one (0), walking work per pass, samples per pass, unused.
+    // First pass (1) or a later one (0), walking work per pass, samples per pass, and the
+    // number of ray jobs in `jobs` (0: one whole ray per pixel).
     pass_info: vec4<u32>,
 }
 
@@ -105,8 +111,11 @@ struct DeformParams {
 @group(0) @binding(5) var<storage, read_write> out_rgba: array<vec4<f32>>;
 // Expected ray distance of the visible surface (0 where nothing was hit).
 @group(0) @binding(6) var<storage, read_write> out_depth: array<f32>;
-// Per ray, two vec4: (Σw·r, Σw·g, Σw·b, Σw) and (lattice index k, transmittance, Σw·t,
-// bitcast of samples taken | RAY_DONE).
+// Per ray, STATE_WORDS vec4: (Σw·r, Σw·g, Σw·b, Σw), (lattice index k, transmittance,
+// Σw·t, bitcast of samples taken | RAY_DONE), (first and last t with weight > KEY_WEIGHT,
+// largest weight, end of the ray's range), (canonical point of the largest weight, start
+// of the range). `resolve` turns it into the ray's record: (rgba), (depth, first t,
+// last t, bitcast of samples), (canonical key point, largest weight), unused.
 @group(0) @binding(7) var<storage, read_write> ray_state: array<vec4<f32>>;
 // The deformation (ignored when `deform.flags.x == 0`).
 @group(0) @binding(8) var<uniform> deform: DeformParams;
@@ -116,6 +125,9 @@ struct DeformParams {
 @group(0) @binding(10) var<storage, read> marked_bits: array<u32>;
 // Rays not finished after this pass (the host zeroes it before each pass).
 @group(0) @binding(11) var<storage, read_write> active_rays: atomic<u32>;
+// Ray jobs (pixel, bitcast range start, bitcast range end, ranged (1) or whole (0)),
+// read when `params.pass_info.w > 0` (a ray cache's repairs and re-marches).
+@group(0) @binding(12) var<storage, read> jobs: array<vec4<u32>>;
 
 // Per-invocation scratch, declared once at module scope: function-local arrays in the
 // helpers below would be allocated anew on every sample on some compilers (llvmpipe's
@@ -704,35 +716,60 @@ fn visit_point(origin: vec3<f32>, dir: vec3<f32>, kk: f32, t: f32) -> Visit {
 // lanes' divergent ones included, count towards its cap).
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn march(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let pixel = gid.x;
-    if pixel >= params.image.x * params.image.y {
+    let index = gid.x;
+    let pixels = params.image.x * params.image.y;
+    var pixel = index;
+    var range = vec2<f32>(-3.0e38, 3.0e38);
+    if params.pass_info.w > 0u {
+        if index >= params.pass_info.w {
+            return;
+        }
+        let job = jobs[index];
+        pixel = job.x;
+        if job.w == 1u {
+            range = vec2<f32>(bitcast<f32>(job.y), bitcast<f32>(job.z));
+        }
+    } else if index >= pixels {
         return;
     }
-    let ray = pixel_ray(pixel);
+    let ray = pixel_ray(min(pixel, pixels - 1u));
     let origin = ray.origin;
     let dir = ray.dir;
     let hit = intersect_box(origin, dir);
     let step = params.box_min.w;
     let jitter = params.box_max.w;
+    let base = STATE_WORDS * index;
     var s0 = vec4<f32>(0.0);
     var kk = 0.0;
     var trans = 1.0;
     var depth_acc = 0.0;
     var taken = 0u;
+    // First and last key t, largest weight, range end; the largest weight's canonical
+    // point and the range start.
+    var key = vec4<f32>(3.0e38, 0.0, 0.0, 0.0);
+    var best = vec4<f32>(0.0);
     if params.pass_info.x == 1u {
-        if !(hit.ok && step > 0.0) {
+        key.w = min(hit.t1, range.y);
+        best.w = range.x;
+        if !(hit.ok && step > 0.0) || pixel >= pixels || !(range.x <= range.y) {
             taken = RAY_DONE;
         } else {
             kk = max(ceil(hit.t0 / step - jitter), 0.0);
+            if range.x > hit.t0 {
+                kk = max(kk, ceil(range.x / step - jitter));
+            }
         }
     } else {
-        s0 = ray_state[2u * pixel];
-        let s1 = ray_state[2u * pixel + 1u];
+        s0 = ray_state[base];
+        let s1 = ray_state[base + 1u];
         kk = s1.x;
         trans = s1.y;
         depth_acc = s1.z;
         taken = bitcast<u32>(s1.w);
+        key = ray_state[base + 2u];
+        best = ray_state[base + 3u];
     }
+    let t_end = key.w;
     if (taken & RAY_DONE) == 0u {
         var acc = s0.xyz;
         var opacity = s0.w;
@@ -744,7 +781,7 @@ fn march(@builtin(global_invocation_id) gid: vec3<u32>) {
             var found = false;
             loop {
                 t = (kk + jitter) * step;
-                if t > hit.t1 || taken >= params.occupancy.w || trans < params.thresholds.z {
+                if t > t_end || taken >= params.occupancy.w || trans < params.thresholds.z {
                     taken |= RAY_DONE;
                     break;
                 }
@@ -770,6 +807,14 @@ fn march(@builtin(global_invocation_id) gid: vec3<u32>) {
             let alpha = 1.0 - exp(-sigma * step);
             let w = trans * alpha;
             trans = trans * (1.0 - alpha);
+            if w > KEY_WEIGHT {
+                key.x = min(key.x, t);
+                key.y = t;
+            }
+            if w > key.z {
+                key.z = w;
+                best = vec4<f32>(v.at, best.w);
+            }
             if w > params.thresholds.y {
                 var view = dir;
                 if v.turns {
@@ -787,19 +832,31 @@ fn march(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (taken & RAY_DONE) == 0u {
         atomicAdd(&active_rays, 1u);
     }
-    ray_state[2u * pixel] = s0;
-    ray_state[2u * pixel + 1u] = vec4<f32>(kk, trans, depth_acc, bitcast<f32>(taken));
+    ray_state[base] = s0;
+    ray_state[base + 1u] = vec4<f32>(kk, trans, depth_acc, bitcast<f32>(taken));
+    ray_state[base + 2u] = key;
+    ray_state[base + 3u] = best;
 }
 
-// Writes each pixel from its ray's sums.
+// Writes each ray's pixel from its sums, and its record over its state.
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn resolve(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let pixel = gid.x;
-    if pixel >= params.image.x * params.image.y {
+    let index = gid.x;
+    let pixels = params.image.x * params.image.y;
+    var pixel = index;
+    if params.pass_info.w > 0u {
+        if index >= params.pass_info.w {
+            return;
+        }
+        pixel = jobs[index].x;
+    } else if index >= pixels {
         return;
     }
-    let s0 = ray_state[2u * pixel];
-    let s1 = ray_state[2u * pixel + 1u];
+    let base = STATE_WORDS * index;
+    let s0 = ray_state[base];
+    let s1 = ray_state[base + 1u];
+    let key = ray_state[base + 2u];
+    let best = ray_state[base + 3u];
     let opacity = s0.w;
     var px = vec4<f32>(0.0);
     var depth = 0.0;
@@ -808,6 +865,16 @@ fn resolve(@builtin(global_invocation_id) gid: vec3<u32>) {
         depth = s1.z / opacity;
     }
     px.w = clamp(opacity, 0.0, 1.0);
-    out_rgba[pixel] = px;
-    out_depth[pixel] = depth;
+    if pixel < pixels {
+        out_rgba[pixel] = px;
+        out_depth[pixel] = depth;
+    }
+    var interval = vec2<f32>(0.0);
+    if key.x <= key.y {
+        interval = key.xy;
+    }
+    ray_state[base] = px;
+    ray_state[base + 1u] = vec4<f32>(depth, interval, bitcast<f32>(bitcast<u32>(s1.w) & ~RAY_DONE));
+    ray_state[base + 2u] = vec4<f32>(best.xyz, key.z);
+    ray_state[base + 3u] = vec4<f32>(0.0);
 }

@@ -101,6 +101,8 @@ pub struct DeformParams {
 
 /// Bit 31 of a ray's packed sample count: the ray is finished.
 pub const RAY_DONE: u32 = 0x8000_0000;
+/// vec4s of ray state (and of a ray's record after `resolve`) per ray.
+pub const STATE_WORDS: u32 = 4;
 
 #[cfg(test)]
 mod tests {
@@ -120,6 +122,19 @@ mod tests {
         match module.global_expressions[c.init] {
             naga::Expression::Literal(naga::Literal::U32(v)) => v,
             ref e => panic!("{RENDER_WGSL_PATH}: {name} is {e:?}, not a u32 literal"),
+        }
+    }
+
+    fn const_f32(module: &naga::Module, name: &str) -> f32 {
+        let c = module
+            .constants
+            .iter()
+            .find(|(_, c)| c.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("{RENDER_WGSL_PATH}: no constant {name}"))
+            .1;
+        match module.global_expressions[c.init] {
+            naga::Expression::Literal(naga::Literal::F32(v)) => v,
+            ref e => panic!("{RENDER_WGSL_PATH}: {name} is {e:?}, not an f32 literal"),
         }
     }
 
@@ -227,6 +242,9 @@ mod tests {
         assert_eq!(const_u32(&module, "RAY_DONE"), RAY_DONE);
         assert_eq!(const_u32(&module, "HASH_PRIME_1"), selvedge_core::field::HASH_PRIMES[1]);
         assert_eq!(const_u32(&module, "HASH_PRIME_2"), selvedge_core::field::HASH_PRIMES[2]);
+        assert_eq!(const_u32(&module, "STATE_WORDS"), STATE_WORDS);
+        assert_eq!(const_f32(&module, "KEY_WEIGHT"), selvedge_core::render::KEY_WEIGHT);
+        assert_eq!(const_f32(&module, "MAX_LOG_DENSITY"), selvedge_core::field::MAX_LOG_DENSITY);
         assert_eq!(const_u32(&module, "MAX_SOLVE_ITERATIONS"), selvedge_core::deform::canonical_map::MAX_ITERATIONS);
         assert_eq!(const_u32(&module, "MAX_HALVINGS"), selvedge_core::deform::canonical_map::MAX_HALVINGS);
     }

@@ -10,7 +10,7 @@ use selvedge_core::config::{HashGridConfig, ModelConfig};
 use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::psnr;
 use selvedge_core::model::NerfModel;
-use selvedge_core::render::{RenderOptions, RenderedView};
+use selvedge_core::render::{RayJob, RenderOptions, RenderedView};
 use selvedge_display::gpu::{GpuContext, GpuDeformation, GpuModel, GpuRenderer};
 use selvedge_types::scene::{DisplacementField, SheetSpec};
 
@@ -211,6 +211,70 @@ fn a_deformation_update_rewrites_the_buffers_in_place() {
     let cpu = m.render_deformed(cam, &press_s, &opts);
     let p = psnr(&over_grey(&pressed), &over_grey(&cpu.view)).unwrap();
     assert!(p >= 45.0, "after update: GPU vs CPU {p:.1} dB");
+}
+
+/// Ray jobs (whole rays and distance ranges, static and deformed) give the records the
+/// CPU's `render_jobs` gives: what a ray cache on the GPU relies on.
+#[test]
+fn gpu_ray_jobs_match_the_cpu_records() {
+    let ctx = context();
+    let renderer = GpuRenderer::new(&ctx).unwrap_or_else(|e| panic!("{e}"));
+    let opts = RenderOptions::default();
+    let m = slab_model(6);
+    let gpu = GpuModel::upload(&ctx, &m).unwrap_or_else(|e| panic!("{e}"));
+    let sh = sheet();
+    let rest = RestSheet::new(&sh, None).unwrap_or_else(|e| panic!("{e}"));
+    let u = press(&sh);
+    let map = rest.deform(&u, "press").unwrap_or_else(|e| panic!("{e}"));
+    let sampler = m.deformed_sampler(&map);
+    let deformation = GpuDeformation::upload(&ctx, &sampler).unwrap_or_else(|e| panic!("{e}"));
+    let cam = &views()[1];
+    let target = renderer.target(&ctx, cam.width, cam.height).unwrap_or_else(|e| panic!("{e}"));
+    let n = cam.width * cam.height;
+    // Every third pixel whole, the others over ranges around the slab (some empty,
+    // some cutting the surface, one inverted), and one pixel outside the image.
+    let full = m.render_view(cam, &opts);
+    let mut jobs: Vec<RayJob> = (0..n)
+        .map(|p| match p % 3 {
+            0 => RayJob::full(p),
+            1 => {
+                let d = full.depth[p as usize];
+                RayJob::ranged(p, d - 0.1, d + 0.1)
+            }
+            _ => RayJob::ranged(p, f32::NAN, full.depth[p as usize]),
+        })
+        .collect();
+    jobs.push(RayJob::ranged(5, 3.0, 2.0));
+    jobs.push(RayJob::full(n + 7));
+    jobs.truncate(n as usize);
+    for (name, cpu_sampler, gpu_deform) in [("static", None, None), ("pressed", Some(&sampler), Some(&deformation))] {
+        let (cpu, _, _) = m.render_jobs(cam, &jobs, cpu_sampler, &opts);
+        let got = renderer
+            .render_jobs(&ctx, &m, &gpu, gpu_deform, &target, cam, &jobs, &opts)
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(got.len(), jobs.len());
+        let (mut worst_rgba, mut worst_t, mut worst_key, mut hits) = (0.0f32, 0.0f32, 0.0f32, 0);
+        for (g, c) in got.iter().zip(&cpu) {
+            for k in 0..4 {
+                worst_rgba = worst_rgba.max((g.rgba[k] - c.rgba[k]).abs());
+            }
+            assert_eq!(g.is_hit(), c.is_hit(), "{name}: {g:?} vs {c:?}");
+            // The CPU evaluates a round of samples past a ray's termination; the GPU stops.
+            assert!(g.samples <= c.samples && (g.samples == 0) == (c.samples == 0), "{name}: {g:?} vs {c:?}");
+            if c.is_hit() {
+                hits += 1;
+                worst_t = worst_t.max((g.interval[0] - c.interval[0]).abs()).max((g.interval[1] - c.interval[1]).abs());
+                worst_t = worst_t.max((g.depth - c.depth).abs());
+                for k in 0..3 {
+                    worst_key = worst_key.max((g.key_canonical[k] - c.key_canonical[k]).abs());
+                    worst_key = worst_key.max((g.key_world[k] - c.key_world[k]).abs());
+                }
+            }
+        }
+        eprintln!("{name}: {hits} hits; worst |Δrgba| {worst_rgba:.2e}, |Δt| {worst_t:.2e}, |Δkey| {worst_key:.2e}");
+        assert!(hits > 100, "{name}: the jobs should see the slab");
+        assert!(worst_rgba < 1e-3 && worst_t < 1e-3 && worst_key < 1e-3, "{name}");
+    }
 }
 
 #[test]

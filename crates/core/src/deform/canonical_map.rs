@@ -630,6 +630,76 @@ impl<'a> SheetDeformation<'a> {
             }
         }
     }
+
+    /// A conservative world box (min, max corners) of the moving band over material
+    /// `region` under this deformation: every world point whose material point lies in
+    /// the region and whose normal offset is within the band lies inside, so a ray cache
+    /// re-marches every ray that may see the changed fabric (union it with the box under
+    /// the previous deformation: the fabric's old and new places). Like
+    /// [`cover_bands`](Self::cover_bands), the region is cut into patches (about 1 cm,
+    /// at most 64 × 64) bounded by the field at the patch centre ± slope bounds ×
+    /// half-size, ± the band; the union is padded by `pad_m`. The region is first grown
+    /// by one node spacing of the field (a changed node moves the bilinear field up to a
+    /// cell away), out to the border strip beyond an edge it reaches (the clamped field
+    /// moves it with the edge), and clipped to the sheet grown by that strip; a NaN bound
+    /// counts as the whole sheet on that side. `None` when nothing is left (an empty or
+    /// inverted region, or one wholly off the sheet).
+    pub fn region_bounds(
+        &self,
+        region: &selvedge_types::deformation::MaterialRegion,
+        pad_m: f64,
+    ) -> Option<(DVec3, DVec3)> {
+        let sheet = &self.rest.sheet;
+        let m = self.rest.edge_margin();
+        let band = sheet.band_m;
+        let (w, h) = (sheet.width_m, sheet.height_m);
+        let ds = w / (self.u.nx().max(2) - 1) as f64;
+        let dt = h / (self.u.ny().max(2) - 1) as f64;
+        // Grow, reach the border strip, clip; NaN opens the side.
+        let side = |lo: f64, hi: f64, grow: f64, extent: f64| -> Option<(f64, f64)> {
+            let lo = if lo.is_nan() { -m } else { lo - grow };
+            let hi = if hi.is_nan() { extent + m } else { hi + grow };
+            let lo = if lo <= 0.0 { -m } else { lo };
+            let hi = if hi >= extent { extent + m } else { hi };
+            let (lo, hi) = (lo.max(-m), hi.min(extent + m));
+            (lo <= hi).then_some((lo, hi))
+        };
+        if region.s_min > region.s_max || region.t_min > region.t_max {
+            return None;
+        }
+        let (s0, s1) = side(region.s_min, region.s_max, ds, w)?;
+        let (t0, t1) = side(region.t_min, region.t_max, dt, h)?;
+        let patch = 0.01;
+        let ns = (((s1 - s0) / patch).ceil() as usize).clamp(1, 64);
+        let nt = (((t1 - t0) / patch).ceil() as usize).clamp(1, 64);
+        let (hs, ht) = (0.5 * (s1 - s0) / ns as f64, 0.5 * (t1 - t0) / nt as f64);
+        let sl = self.slopes;
+        let rho: [f64; 3] = std::array::from_fn(|c| sl.d_ds[c] * hs + sl.d_dt[c] * ht);
+        let (mut wmin, mut wmax) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for jt in 0..nt {
+            let tc = t0 + (2 * jt + 1) as f64 * ht;
+            for is in 0..ns {
+                let sc = s0 + (2 * is + 1) as f64 * hs;
+                let r = self.rest.rest_sample(sc, tc).value;
+                let u = self.u.sample(sc, tc);
+                let off: [f64; 3] = std::array::from_fn(|c| r[c] + u[c]);
+                let lo = DVec3::new(sc - hs + off[0] - rho[0], tc - ht + off[1] - rho[1], off[2] - rho[2] - band);
+                let hi = DVec3::new(sc + hs + off[0] + rho[0], tc + ht + off[1] + rho[1], off[2] + rho[2] + band);
+                for k in 0..8 {
+                    let p = DVec3::new(
+                        if k & 1 == 0 { lo.x } else { hi.x },
+                        if k & 2 == 0 { lo.y } else { hi.y },
+                        if k & 4 == 0 { lo.z } else { hi.z },
+                    );
+                    let q = self.rest.frame.world_of(p);
+                    wmin = wmin.min(q);
+                    wmax = wmax.max(q);
+                }
+            }
+        }
+        let pad = DVec3::splat(if pad_m.is_finite() { pad_m.max(0.0) } else { 0.0 });
+        (wmin.is_finite() && wmax.is_finite()).then_some((wmin - pad, wmax + pad))
+    }
 }
 
 #[cfg(test)]

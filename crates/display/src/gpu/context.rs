@@ -3,9 +3,10 @@
 
 use std::time::Duration;
 
-/// Storage buffers render.wgsl binds (model, outputs, ray state, deformation, counter);
-/// every desktop Vulkan driver and lavapipe allow far more than WebGPU's default of 8.
-pub const STORAGE_BUFFERS: u32 = 10;
+/// Storage buffers render.wgsl binds (model, outputs, ray state, deformation, counter,
+/// ray jobs); every desktop Vulkan driver and lavapipe allow far more than WebGPU's
+/// default of 8.
+pub const STORAGE_BUFFERS: u32 = 11;
 
 /// Why the GPU path is unavailable or failed.
 #[derive(Debug, thiserror::Error)]

@@ -43,8 +43,11 @@ fn push_nodes(out: &mut Vec<[f32; 4]>, f: &DisplacementField) {
     out.extend((0..us.len()).map(|k| [us[k] as f32, ut[k] as f32, un[k] as f32, 0.0]));
 }
 
+/// What goes into the deformation's buffers: the uniform, the field nodes, the mask words.
+type Contents = (DeformParams, Vec<[f32; 4]>, Vec<u32>);
+
 /// The uniform, node and mask contents of `sampler`'s deformation.
-fn contents(sampler: &DeformedSampler<'_>) -> Result<(DeformParams, Vec<[f32; 4]>, Vec<u32>), GpuError> {
+fn contents(sampler: &DeformedSampler<'_>) -> Result<Contents, GpuError> {
     let map = sampler.map();
     let rest = map.rest();
     let sheet = rest.sheet();

@@ -3,15 +3,17 @@
 //! Mesa's lavapipe software Vulkan); [`GpuModel`] holds the model's buffers on it;
 //! [`GpuRenderer`] renders camera views with `shaders/render.wgsl`, writing only the
 //! per-frame uniform; [`GpuDeformation`] holds a deformation of the fabric (rewritten in
-//! place when physics sends a new one).
+//! place when physics sends a new one); [`GpuExecutor`] marches a ray cache's jobs.
 
 mod context;
 mod deformation;
+mod executor;
 mod model;
 mod renderer;
 
 pub use context::{AdapterSummary, GpuContext, GpuError};
 pub use deformation::GpuDeformation;
+pub use executor::GpuExecutor;
 pub use model::GpuModel;
 pub(crate) use renderer::read_bytes;
 pub use renderer::{FrameTarget, GpuRenderer};

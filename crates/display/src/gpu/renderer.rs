@@ -4,12 +4,12 @@
 
 use selvedge_core::camera::Camera;
 use selvedge_core::model::NerfModel;
-use selvedge_core::render::{RenderOptions, RenderedView, MIN_TRANSMITTANCE};
+use selvedge_core::render::{RayJob, RayRecord, RenderOptions, RenderedView, MIN_TRANSMITTANCE};
 
 use super::context::{GpuContext, GpuError};
 use super::deformation::GpuDeformation;
 use super::model::GpuModel;
-use crate::shader_types::{validate_wgsl, RenderParams, RENDER_WGSL, RENDER_WGSL_PATH, WORKGROUP_SIZE};
+use crate::shader_types::{validate_wgsl, RenderParams, RENDER_WGSL, RENDER_WGSL_PATH, STATE_WORDS, WORKGROUP_SIZE};
 
 /// The compiled render pipelines (`march` and `resolve`).
 pub struct GpuRenderer {
@@ -20,6 +20,9 @@ pub struct GpuRenderer {
     software: bool,
     undeformed: GpuDeformation,
 }
+
+/// Bytes of ray state (and of a ray's record after `resolve`) per ray.
+const STATE_BYTES: u64 = STATE_WORDS as u64 * 16;
 
 /// llvmpipe stops a SIMD group's shader after 65535 loop iterations in all, the
 /// lanes' divergent ones included; a pass's iterations stay well under that.
@@ -90,6 +93,7 @@ impl GpuRenderer {
                 storage_entry(9, true),
                 storage_entry(10, true),
                 storage_entry(11, false),
+                storage_entry(12, true),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -175,8 +179,8 @@ impl GpuRenderer {
         if n == 0 {
             return Err(GpuError::Operation("an empty image".into()));
         }
-        // The ray state (two vec4 per pixel) is the largest buffer.
-        if n * 32 > ctx.limits.max_storage_buffer_binding_size {
+        // The ray state (four vec4 per pixel) is the largest buffer.
+        if n * STATE_BYTES > ctx.limits.max_storage_buffer_binding_size {
             return Err(GpuError::Operation(format!(
                 "{width}×{height}: the ray-state buffer exceeds the adapter's storage limit"
             )));
@@ -188,7 +192,8 @@ impl GpuRenderer {
         Ok(FrameTarget {
             rgba: buffer("rgba", n * 16, out_usage),
             depth: buffer("depth", n * 4, out_usage),
-            state: buffer("ray state", n * 32, wgpu::BufferUsages::STORAGE),
+            state: buffer("ray state", n * STATE_BYTES, out_usage),
+            jobs: buffer("ray jobs", n * 16, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST),
             active: buffer("active rays", 4, out_usage | wgpu::BufferUsages::COPY_DST),
             active_read: buffer("active rays readback", 4, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
             width,
@@ -224,6 +229,91 @@ impl GpuRenderer {
         camera: &Camera,
         opts: &RenderOptions,
     ) -> Result<(), GpuError> {
+        self.dispatch(ctx, model, gpu, deformation, target, camera, opts, 0)
+    }
+
+    /// Marches `jobs` (whole rays or distance ranges of pixels, as
+    /// [`NerfModel::render_jobs`] defines them) and reads back one [`RayRecord`] per job;
+    /// the jobs' pixels of `target`'s image are overwritten, the others keep the last
+    /// frame's. `deformation`: `None` for the canonical scene.
+    #[allow(clippy::too_many_arguments)]
+    pub fn render_jobs(
+        &self,
+        ctx: &GpuContext,
+        model: &NerfModel,
+        gpu: &GpuModel,
+        deformation: Option<&GpuDeformation>,
+        target: &FrameTarget,
+        camera: &Camera,
+        jobs: &[RayJob],
+        opts: &RenderOptions,
+    ) -> Result<Vec<RayRecord>, GpuError> {
+        if jobs.is_empty() {
+            return Ok(Vec::new());
+        }
+        let n = target.width as usize * target.height as usize;
+        if jobs.len() > n {
+            return Err(GpuError::Operation(format!("{} ray jobs for a {n}-pixel target", jobs.len())));
+        }
+        // Open (NaN) range ends become ±∞ here: WGSL's NaN comparisons are not portable.
+        let open = |v: f32, end: f32| if v.is_nan() { end } else { v };
+        let words: Vec<[u32; 4]> = jobs
+            .iter()
+            .map(|j| match j.t_range {
+                Some((a, b)) => [j.pixel, open(a, -3.0e38).to_bits(), open(b, 3.0e38).to_bits(), 1],
+                None => [j.pixel, 0, 0, 0],
+            })
+            .collect();
+        ctx.queue.write_buffer(&target.jobs, 0, bytemuck::cast_slice(&words));
+        let deformation = deformation.unwrap_or(&self.undeformed);
+        self.dispatch(ctx, model, gpu, deformation, target, camera, opts, jobs.len() as u32)?;
+        let bytes = jobs.len() as u64 * STATE_BYTES;
+        let read = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("ray records readback"),
+            size: bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("records") });
+        enc.copy_buffer_to_buffer(&target.state, 0, &read, 0, Some(bytes));
+        ctx.queue.submit([enc.finish()]);
+        let words = read_back(ctx, &read)?;
+        let w = camera.width.max(1);
+        Ok(jobs
+            .iter()
+            .zip(words.chunks_exact(4 * STATE_WORDS as usize))
+            .map(|(j, r)| {
+                let depth = r[4];
+                let key_world = if (j.pixel as usize) < n {
+                    camera.pixel_ray(j.pixel % w, j.pixel / w).at(depth).to_array()
+                } else {
+                    [0.0; 3]
+                };
+                let samples = r[7].to_bits();
+                RayRecord {
+                    rgba: [r[0], r[1], r[2], r[3]],
+                    depth,
+                    interval: [r[5], r[6]],
+                    key_world,
+                    key_canonical: if samples > 0 { [r[8], r[9], r[10]] } else { key_world },
+                    samples,
+                }
+            })
+            .collect())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn dispatch(
+        &self,
+        ctx: &GpuContext,
+        model: &NerfModel,
+        gpu: &GpuModel,
+        deformation: &GpuDeformation,
+        target: &FrameTarget,
+        camera: &Camera,
+        opts: &RenderOptions,
+        jobs: u32,
+    ) -> Result<(), GpuError> {
         if (camera.width, camera.height) != (target.width, target.height) {
             return Err(GpuError::Operation(format!(
                 "a {}×{} camera on a {}×{} target",
@@ -248,11 +338,12 @@ impl GpuRenderer {
                 wgpu::BindGroupEntry { binding: 9, resource: deformation.nodes.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 10, resource: deformation.marked.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 11, resource: target.active.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 12, resource: target.jobs.as_entire_binding() },
             ],
         });
         let mut params = Self::params(model, gpu, camera, opts);
         let (walk, samples) = self.pass_work(gpu);
-        let n = camera.width as u64 * camera.height as u64;
+        let n = if jobs > 0 { jobs as u64 } else { camera.width as u64 * camera.height as u64 };
         let groups = n.div_ceil(WORKGROUP_SIZE as u64) as u32;
         // Every pass moves every unfinished ray on by at least one lattice point.
         let march = model.march_params();
@@ -260,7 +351,7 @@ impl GpuRenderer {
         let max_passes = (extent / march.step).ceil().min(1e7) as u32 + 2;
         let mut pass = 0u32;
         loop {
-            params.pass_info = [u32::from(pass == 0), walk, samples, 0];
+            params.pass_info = [u32::from(pass == 0), walk, samples, jobs];
             ctx.queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&params));
             ctx.queue.write_buffer(&target.active, 0, bytemuck::bytes_of(&0u32));
             let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("march") });
@@ -337,6 +428,7 @@ pub struct FrameTarget {
     pub(crate) rgba: wgpu::Buffer,
     depth: wgpu::Buffer,
     state: wgpu::Buffer,
+    jobs: wgpu::Buffer,
     active: wgpu::Buffer,
     active_read: wgpu::Buffer,
     width: u32,

@@ -1,0 +1,258 @@
+//! Ray-cache benchmark (DESIGN §6, §9): frame time of the ray cache against a full render
+//! of the same frame with the CPU reference renderer, with the cached frame's PSNR
+//! against that full render, on a trained model at SIZE² (default 512²). Scenarios:
+//! (a) a still view while a local press deepens (2 mm → 2 cm, radius 8 cm, at the sheet
+//! centre; the physics' dirty region is the press's bounding square); (b) a slow orbit,
+//! 0.5° per frame about the vertical axis through the scene centre; (c) a pinch zoom,
+//! focal length × 1.02 per frame. Ten timed frames each after one that fills the cache.
+//! Prints Markdown.
+//!
+//! Usage: ray_cache_bench MODEL DATA [SIZE]  (DATA holds transforms_test.json and
+//! scene.toml; the first test view is the camera)
+
+use std::path::Path;
+
+use glam::{Mat3, Vec3};
+use selvedge_core::camera::Camera;
+use selvedge_core::checkpoint;
+use selvedge_core::dataset::Dataset;
+use selvedge_core::deform::RestSheet;
+use selvedge_core::metrics::psnr;
+use selvedge_core::model::NerfModel;
+use selvedge_core::render::{RenderOptions, RenderedView};
+use selvedge_display::ray_cache::{CpuExecutor, FrameCounts, RayCache, SceneChange};
+use selvedge_synth::shapes::{PressShape, SHAPE_SPACING_M};
+use selvedge_types::scene::DisplacementField;
+use selvedge_types::{Clock, MaterialRegion, MonotonicClock};
+
+const FRAMES: usize = 10;
+
+fn over_white(v: &RenderedView) -> Vec<f32> {
+    v.rgba.chunks_exact(4).flat_map(|p| [0, 1, 2].map(|c| p[c] * p[3] + (1.0 - p[3]))).collect()
+}
+
+fn mean_std(x: &[f64]) -> (f64, f64) {
+    let n = x.len().max(1) as f64;
+    let mean = x.iter().sum::<f64>() / n;
+    let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// One timed frame of a scenario.
+struct Frame {
+    cached_ms: f64,
+    full_ms: f64,
+    setup_ms: f64,
+    psnr_db: f64,
+    counts: FrameCounts,
+    full_samples: u64,
+}
+
+fn fail(msg: String) -> ! {
+    eprintln!("ray_cache_bench: {msg}");
+    std::process::exit(1);
+}
+
+fn psnr_db(a: &RenderedView, b: &RenderedView) -> f64 {
+    psnr(&over_white(a), &over_white(b)).unwrap_or(f64::NAN)
+}
+
+/// `cam` turned by `deg` degrees about the world vertical axis through the origin.
+fn orbit(cam: &Camera, deg: f32) -> Camera {
+    let r = Mat3::from_rotation_y(deg.to_radians());
+    let m = &cam.c2w;
+    let rot = Mat3::from_cols(
+        Vec3::new(m[0][0], m[1][0], m[2][0]),
+        Vec3::new(m[0][1], m[1][1], m[2][1]),
+        Vec3::new(m[0][2], m[1][2], m[2][2]),
+    );
+    let (q, p) = (r * rot, r * cam.position());
+    let c2w = [
+        [q.x_axis.x, q.y_axis.x, q.z_axis.x, p.x],
+        [q.x_axis.y, q.y_axis.y, q.z_axis.y, p.y],
+        [q.x_axis.z, q.y_axis.z, q.z_axis.z, p.z],
+    ];
+    Camera { c2w, ..*cam }
+}
+
+fn report(name: &str, frames: &[Frame], n: usize) {
+    for (k, f) in frames.iter().enumerate() {
+        eprintln!(
+            "{name} frame {}: cached {:.0} ms, full {:.0} ms, {:.1} dB, {:?}",
+            k + 1,
+            f.cached_ms,
+            f.full_ms,
+            f.psnr_db,
+            f.counts
+        );
+    }
+    let cached: Vec<f64> = frames.iter().map(|f| f.cached_ms).collect();
+    let full: Vec<f64> = frames.iter().map(|f| f.full_ms).collect();
+    let (cm, cs) = mean_std(&cached);
+    let (fm, fs) = mean_std(&full);
+    let worst = frames.iter().map(|f| f.psnr_db).fold(f64::INFINITY, f64::min);
+    let mean_psnr = frames.iter().map(|f| f.psnr_db).sum::<f64>() / frames.len().max(1) as f64;
+    let share = |g: fn(&FrameCounts) -> usize| {
+        100.0 * frames.iter().map(|f| g(&f.counts) as f64).sum::<f64>() / (frames.len().max(1) * n) as f64
+    };
+    let samples = |g: fn(&Frame) -> u64| frames.iter().map(|f| g(f) as f64).sum::<f64>() / frames.len().max(1) as f64;
+    let setup = mean_std(&frames.iter().map(|f| f.setup_ms).collect::<Vec<_>>());
+    println!(
+        "| {name} | {cm:.0} ± {cs:.0} | {fm:.0} ± {fs:.0} | {:.1}× | {worst:.1} / {mean_psnr:.1} | {:.1} / {:.1} / {:.1} / {:.2} | {:.2} / {:.2} | {} |",
+        fm / cm,
+        share(|c| c.reused),
+        share(|c| c.repaired),
+        share(|c| c.remarched),
+        share(|c| c.repair_fallbacks),
+        samples(|f| f.counts.density_samples) / n as f64,
+        samples(|f| f.full_samples) / n as f64,
+        if setup.0 > 0.0 { format!("{:.0} ± {:.0}", setup.0, setup.1) } else { "—".into() },
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.len() < 3 {
+        eprintln!("usage: ray_cache_bench MODEL DATA [SIZE]");
+        std::process::exit(2);
+    }
+    let model: NerfModel = checkpoint::load(Path::new(&args[1])).unwrap_or_else(|e| fail(e.to_string()));
+    let data = Path::new(&args[2]);
+    let size: u32 = match args.get(3) {
+        None => 512,
+        Some(s) => s.parse().ok().filter(|v| *v > 0).unwrap_or_else(|| fail(format!("SIZE {s:?} is not a size"))),
+    };
+    let (_, rest) = RestSheet::from_scene_file(&data.join("scene.toml")).unwrap_or_else(|e| fail(e.to_string()));
+    let cams = Dataset::load_cameras_only(data, "test").unwrap_or_else(|e| fail(e.to_string()));
+    let Some(first) = cams.frames.first() else { fail("the test split has no views".into()) };
+    let cam0 = first.camera.resized(size, size);
+    let opts = RenderOptions::default();
+    let clock = MonotonicClock::new();
+    let n = (size * size) as usize;
+    let ms = |t0| clock.now().seconds_since(t0) * 1e3;
+
+    // (a) Still view, a press deepening at the sheet centre.
+    let sheet = rest.sheet().clone();
+    let press = |depth_m: f64| PressShape {
+        centre_m: [0.5 * sheet.width_m, 0.5 * sheet.height_m],
+        radius_m: 0.08,
+        depth_m,
+        pull_m: 0.003,
+    };
+    let region = {
+        let p = press(0.0);
+        MaterialRegion {
+            s_min: p.centre_m[0] - p.radius_m,
+            s_max: p.centre_m[0] + p.radius_m,
+            t_min: p.centre_m[1] - p.radius_m,
+            t_max: p.centre_m[1] + p.radius_m,
+        }
+    };
+    let mut fields: Vec<DisplacementField> = (1..=FRAMES)
+        .map(|k| {
+            let depth = 0.02 * k as f64 / FRAMES as f64;
+            press(depth).field(&sheet, SHAPE_SPACING_M).unwrap_or_else(|e| fail(e.to_string()))
+        })
+        .collect();
+    // The rest state on the same grid (the region bounds grow by one node spacing).
+    let zero = DisplacementField::zeros(fields[0].nx(), fields[0].ny(), sheet.width_m, sheet.height_m)
+        .unwrap_or_else(|e| fail(e.to_string()));
+    fields.insert(0, zero);
+    let maps: Vec<_> = fields.iter().map(|f| rest.deform(f, "press").unwrap_or_else(|e| fail(e.to_string()))).collect();
+    let mut cache = RayCache::new(size, size);
+    cache
+        .render_frame(&mut CpuExecutor::new(&model, None, opts), &cam0, &SceneChange::Unchanged)
+        .unwrap_or_else(|e| fail(e.to_string()));
+    let mut press_frames = Vec::new();
+    for k in 1..=FRAMES {
+        let t0 = clock.now();
+        let sampler = model.deformed_sampler(&maps[k]);
+        let setup_ms = ms(t0);
+        let t0 = clock.now();
+        let change = SceneChange::deformation(&maps[k - 1], &maps[k], Some(&region));
+        let (got, counts) = cache
+            .render_frame(&mut CpuExecutor::new(&model, Some(&sampler), opts), &cam0, &change)
+            .unwrap_or_else(|e| fail(e.to_string()));
+        let cached_ms = ms(t0);
+        let t0 = clock.now();
+        let full = model.render_deformed(&cam0, &sampler, &opts).view;
+        let full_ms = ms(t0);
+        press_frames.push(Frame {
+            cached_ms,
+            full_ms,
+            setup_ms,
+            psnr_db: psnr_db(&got, &full),
+            counts,
+            full_samples: full.density_samples,
+        });
+    }
+
+    // (b) and (c): camera motion over the scene at rest.
+    let motion = |step: &dyn Fn(&Camera) -> Camera| -> Vec<Frame> {
+        let mut cache = RayCache::new(size, size);
+        let mut exec = CpuExecutor::new(&model, None, opts);
+        let mut cam = cam0;
+        cache.render_frame(&mut exec, &cam, &SceneChange::Unchanged).unwrap_or_else(|e| fail(e.to_string()));
+        let mut out = Vec::new();
+        for _ in 0..FRAMES {
+            cam = step(&cam);
+            let t0 = clock.now();
+            let (got, counts) =
+                cache.render_frame(&mut exec, &cam, &SceneChange::Unchanged).unwrap_or_else(|e| fail(e.to_string()));
+            let cached_ms = ms(t0);
+            let t0 = clock.now();
+            let full = model.render_view(&cam, &opts);
+            let full_ms = ms(t0);
+            out.push(Frame {
+                cached_ms,
+                full_ms,
+                setup_ms: 0.0,
+                psnr_db: psnr_db(&got, &full),
+                counts,
+                full_samples: full.density_samples,
+            });
+        }
+        out
+    };
+    let orbit_frames = motion(&|c| orbit(c, 0.5));
+    let zoom_frames = motion(&|c| Camera { fx: c.fx * 1.02, fy: c.fy * 1.02, ..*c });
+
+    let threads = std::thread::available_parallelism().map_or(1, |v| v.get());
+    println!(
+        "### Ray cache, {size}×{size}, CPU reference executor ({threads} threads), {FRAMES} frames per scenario\n"
+    );
+    println!(
+        "| scenario | cached frame (ms) | full render (ms) | speed-up | PSNR vs full, worst / mean (dB) | reused / repaired / re-marched / fallback (% px) | density samples per px, cached / full | deformation setup (ms, both) |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|");
+    report("(a) still view, press 2 mm → 2 cm, R 8 cm", &press_frames, n);
+    report("(b) orbit 0.5°/frame", &orbit_frames, n);
+    report("(c) pinch zoom ×1.02/frame", &zoom_frames, n);
+    println!(
+        "\nFrame times include planning, both marches of a fallback and committing (signatures); \
+         the deformation setup (marking the occupancy cells the bands may meet) is shared by \
+         both renderers and not in either column. PSNR over white."
+    );
+    for (name, frames) in [("press", &press_frames), ("orbit", &orbit_frames), ("zoom", &zoom_frames)] {
+        let p = frames.iter().map(|f| f.counts.plan).fold((0, 0, 0, 0, 0, 0), |a, c| {
+            (
+                a.0 + c.dirty,
+                a.1 + c.unsourced,
+                a.2 + c.miss_rejects,
+                a.3 + c.signature_rejects,
+                a.4 + c.border,
+                a.5 + c.occlusion_extended,
+            )
+        });
+        let k = frames.len().max(1);
+        println!(
+            "- {name}: per frame, re-marched because dirty {}, unsourced {}, miss {}, signature {}, border {}; ranges extended to an occluder {}",
+            p.0 / k,
+            p.1 / k,
+            p.2 / k,
+            p.3 / k,
+            p.4 / k,
+            p.5 / k
+        );
+    }
+}

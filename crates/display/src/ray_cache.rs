@@ -1,0 +1,868 @@
+//! The ray cache (DESIGN §6, paper §II.C): per pixel, the last frame's key samples — the
+//! interval of the samples that carried weight, the visible surface point, the canonical
+//! point the hash grid was read at and a *signature* of the hash entries read there — so
+//! the next frame marches only what changed.
+//!
+//! Per pixel and frame the cache decides ([`RayCache::plan`]):
+//! - **reuse**: the camera did not move and the pixel's ray misses every box the scene
+//!   changed in ([`SceneChange`]); the cached pixel is the one a full march gives, bit for
+//!   bit, because every sample along that ray maps as before;
+//! - **repair**: the camera moved. The last frame's surface points are projected into the
+//!   new view (a forward splat with a z-test, so the nearest surface wins a pixel); a
+//!   pixel no splat landed on takes the inverse warp's fixed point instead (the cached
+//!   key of pixel p lands at p′, δ = p′ − p, try the entry at p − δ, twice). The entry is
+//!   accepted when the new ray passes within [`RayCacheConfig::max_miss_px`] pixel
+//!   footprints of its key point and the cosine between the entry's signature and the
+//!   signature at the predicted canonical point (its key canonical point moved with the
+//!   new ray's closest approach) is at least [`RayCacheConfig::min_cosine`]: both say the
+//!   new ray reads the same part of the field. Only the entry's interval, shifted to the
+//!   predicted depth and widened by a margin, is marched (a [`RayJob`] range). If a nearer
+//!   surface of the last frame splats next to the pixel, the range is extended to it, so
+//!   an occluder that moves in front is not skipped. A repaired ray whose opacity moved
+//!   by more than [`RayCacheConfig::max_opacity_change`] (its surface left the interval)
+//!   is re-marched in full within the same frame (a *repair fallback*);
+//! - **re-march**: everything else — no usable entry, a ray through a dirty box, a
+//!   rejected prediction, a background pixel no surface moved into, the image border.
+//!
+//! The cache does not render: a [`RayExecutor`] marches the jobs (the CPU reference here,
+//! [`CpuExecutor`]; the wgpu renderer implements the same trait), so the same cache serves
+//! both and its speed-up is measured against the same executor's full frame
+//! (`examples/ray_cache_bench.rs`).
+
+use std::convert::Infallible;
+
+use glam::{DVec3, Mat3, Vec3};
+use rayon::prelude::*;
+use selvedge_core::camera::{Aabb, Camera, Ray};
+use selvedge_core::deform::{DeformedSampler, SheetDeformation};
+use selvedge_core::field::HashGrid;
+use selvedge_core::model::NerfModel;
+use selvedge_core::render::{RayJob, RayRecord, RenderOptions, RenderedView};
+use selvedge_types::MaterialRegion;
+
+/// Hash-grid levels in a signature, coarsest first: the features interpolated from the
+/// entries a point's coarse encoding reads, which change only when the point moves by a
+/// good part of a coarse cell, so the cosine tells "the same place of the field" from
+/// "somewhere else" without reacting to sub-pixel motion. (In the trained tapestry,
+/// levels 0–3 have cells of 9–2.3 cm: the cosine stays above 0.99 for 99 % of surface
+/// points moved by 2 mm, about half a pixel footprint at 512², and falls below 0.98 for
+/// a tenth of them at 8 mm and for half of them at 3 cm.)
+pub const SIGNATURE_LEVELS: usize = 4;
+/// Features per level kept in a signature (a model with more keeps its first ones).
+pub const SIGNATURE_MAX_FEATURES: usize = 8;
+/// Longest signature.
+const SIGNATURE_MAX: usize = SIGNATURE_LEVELS * SIGNATURE_MAX_FEATURES;
+/// Padding of the dirty boxes [`SceneChange::deformation`] makes (metres): far above the
+/// f32 rounding of a sample point, far below a pixel footprint.
+pub const DIRTY_PAD_M: f64 = 1e-3;
+/// No entry / no job.
+const NONE: u32 = u32::MAX;
+
+/// The cache's tunables.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayCacheConfig {
+    /// Smallest signature cosine for a repair (the paper's "similarity is high").
+    pub min_cosine: f32,
+    /// Largest distance, in pixel footprints at the predicted depth, between the new ray
+    /// and the cached key point it is predicted from.
+    pub max_miss_px: f32,
+    /// Steps added before and after a repaired ray's shifted interval; the margin also
+    /// holds the predicted depth change and twice the miss distance (the depth error of
+    /// a surface tilted up to 63° to the ray).
+    pub margin_steps: f32,
+    /// Largest opacity change a repair may bring; beyond it the ray is re-marched fully.
+    pub max_opacity_change: f32,
+    /// Fixed-point steps of the inverse warp for pixels no splat landed on.
+    pub fixed_point_iterations: u32,
+    /// Re-march, under camera motion, the pixels within the image-space motion (+1 px) of
+    /// the border: what enters the view from outside was never cached.
+    pub border_guard: bool,
+}
+
+impl Default for RayCacheConfig {
+    fn default() -> Self {
+        RayCacheConfig {
+            min_cosine: 0.98,
+            max_miss_px: 2.0,
+            margin_steps: 2.0,
+            max_opacity_change: 0.1,
+            fixed_point_iterations: 2,
+            border_guard: true,
+        }
+    }
+}
+
+/// What changed in the scene since the cached frame.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SceneChange {
+    /// Nothing: only the camera may have moved.
+    Unchanged,
+    /// The scene changed only inside these world boxes (every ray through one is
+    /// re-marched); an empty list is [`SceneChange::Unchanged`].
+    Dirty(Vec<Aabb>),
+    /// Anything may have changed (a new model, a scene reload): re-march every pixel.
+    Everything,
+}
+
+impl SceneChange {
+    /// The change of a deformation step from `previous` to `current` (two deformations
+    /// of the same rest sheet; after a static frame, `previous` is the rest sheet deformed
+    /// by a zero field), given `DeformationState::dirty` (`None`: the whole sheet): the
+    /// world boxes of the changed region's band under both, the fabric's old and new
+    /// places ([`SheetDeformation::region_bounds`]), padded by [`DIRTY_PAD_M`].
+    pub fn deformation(
+        previous: &SheetDeformation<'_>,
+        current: &SheetDeformation<'_>,
+        dirty: Option<&MaterialRegion>,
+    ) -> SceneChange {
+        let whole = MaterialRegion {
+            s_min: f64::NEG_INFINITY,
+            s_max: f64::INFINITY,
+            t_min: f64::NEG_INFINITY,
+            t_max: f64::INFINITY,
+        };
+        let region = dirty.unwrap_or(&whole);
+        let boxes: Vec<Aabb> = [previous, current]
+            .iter()
+            .filter_map(|d| d.region_bounds(region, DIRTY_PAD_M))
+            .map(|(lo, hi)| to_box(lo, hi))
+            .collect();
+        if boxes.is_empty() {
+            SceneChange::Unchanged
+        } else {
+            SceneChange::Dirty(boxes)
+        }
+    }
+}
+
+/// An f64 box as an f32 one, rounded outwards.
+fn to_box(lo: DVec3, hi: DVec3) -> Aabb {
+    let down = |v: f64| {
+        let f = v as f32;
+        if f64::from(f) > v {
+            f.next_down()
+        } else {
+            f
+        }
+    };
+    let up = |v: f64| {
+        let f = v as f32;
+        if f64::from(f) < v {
+            f.next_up()
+        } else {
+            f
+        }
+    };
+    Aabb::new(Vec3::new(down(lo.x), down(lo.y), down(lo.z)), Vec3::new(up(hi.x), up(hi.y), up(hi.z)))
+}
+
+/// Marches ray jobs for the cache: the CPU reference ([`CpuExecutor`]) or a GPU renderer.
+pub trait RayExecutor {
+    /// Why a batch of jobs could not be marched.
+    type Error;
+    /// The model the jobs are marched through (the cache reads its step, scene box and
+    /// hash grid for the margins and signatures).
+    fn model(&self) -> &NerfModel;
+    /// One [`RayRecord`] per job, in order, exactly as
+    /// [`NerfModel::render_jobs`] defines them.
+    fn execute(&mut self, camera: &Camera, jobs: &[RayJob]) -> Result<Vec<RayRecord>, Self::Error>;
+}
+
+/// The CPU reference renderer as a [`RayExecutor`]: the static scene, or the scene
+/// deformed as `sampler` says.
+#[derive(Debug, Clone)]
+pub struct CpuExecutor<'a> {
+    /// The model.
+    pub model: &'a NerfModel,
+    /// The deformation (made by [`NerfModel::deformed_sampler`] from `model`), if any.
+    pub sampler: Option<&'a DeformedSampler<'a>>,
+    /// Renderer settings.
+    pub opts: RenderOptions,
+    /// Density evaluations so far.
+    pub density_samples: u64,
+    /// Colour evaluations so far (a [`RayRecord`] does not carry them).
+    pub colour_samples: u64,
+}
+
+impl<'a> CpuExecutor<'a> {
+    /// An executor of `model`, deformed by `sampler` when given.
+    pub fn new(model: &'a NerfModel, sampler: Option<&'a DeformedSampler<'a>>, opts: RenderOptions) -> Self {
+        CpuExecutor { model, sampler, opts, density_samples: 0, colour_samples: 0 }
+    }
+}
+
+impl RayExecutor for CpuExecutor<'_> {
+    type Error = Infallible;
+
+    fn model(&self) -> &NerfModel {
+        self.model
+    }
+
+    fn execute(&mut self, camera: &Camera, jobs: &[RayJob]) -> Result<Vec<RayRecord>, Infallible> {
+        let (records, ds, cs) = self.model.render_jobs(camera, jobs, self.sampler, &self.opts);
+        self.density_samples += ds;
+        self.colour_samples += cs;
+        Ok(records)
+    }
+}
+
+/// How a pixel of a frame is produced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PixelMode {
+    /// Copied from the cache.
+    Reused,
+    /// Marched only inside the predicted interval.
+    Repaired,
+    /// Marched in full.
+    Remarched,
+}
+
+/// Tally of a plan: the three modes, and why pixels were re-marched.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PlanCounts {
+    /// Pixels copied from the cache.
+    pub reused: usize,
+    /// Pixels to march inside a predicted interval.
+    pub repaired: usize,
+    /// Pixels to march in full.
+    pub remarched: usize,
+    /// ... of which because their ray meets a dirty box (all of them for
+    /// [`SceneChange::Everything`] or a box that is not finite).
+    pub dirty: usize,
+    /// ... of which because no cached surface was found for them (no entry, the cache
+    /// invalid or resized, a background pixel no surface moved into).
+    pub unsourced: usize,
+    /// ... of which because the new ray missed the predicted key point.
+    pub miss_rejects: usize,
+    /// ... of which because the signatures disagreed.
+    pub signature_rejects: usize,
+    /// ... of which because they lie at the image border under motion.
+    pub border: usize,
+    /// Repairs whose range was extended to a nearer cached surface beside them.
+    pub occlusion_extended: usize,
+}
+
+/// A frame's counts: how its pixels were made, and the samples it cost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FrameCounts {
+    /// Pixels copied from the cache.
+    pub reused: usize,
+    /// Pixels repaired (marched inside their predicted interval only).
+    pub repaired: usize,
+    /// Pixels planned as full marches.
+    pub remarched: usize,
+    /// Repairs that failed the opacity check and were marched again in full
+    /// (reused + repaired + remarched + repair_fallbacks = pixels).
+    pub repair_fallbacks: usize,
+    /// The plan's reasons.
+    pub plan: PlanCounts,
+    /// Density evaluations of the frame (both marches of a fallback included).
+    pub density_samples: u64,
+}
+
+/// One frame's decisions: the jobs to march, and how every pixel is made. Made by
+/// [`RayCache::plan`], consumed by [`RayCache::commit`] with the jobs' records.
+#[derive(Debug, Clone)]
+pub struct FramePlan {
+    camera: Camera,
+    generation: u64,
+    jobs: Vec<RayJob>,
+    /// Per job: the entry a repair predicts from ([`NONE`] for a full march).
+    sources: Vec<u32>,
+    /// Per job: a repair re-marched in full.
+    fallback: Vec<bool>,
+    /// Per pixel: its job ([`NONE`]: reused).
+    job_of_pixel: Vec<u32>,
+    modes: Vec<PixelMode>,
+    counts: PlanCounts,
+    /// Whether the frame may be cached (a usable camera).
+    store: bool,
+}
+
+impl FramePlan {
+    /// The rays to march, in pixel order.
+    pub fn jobs(&self) -> &[RayJob] {
+        &self.jobs
+    }
+
+    /// How each pixel (row-major) is made.
+    pub fn modes(&self) -> &[PixelMode] {
+        &self.modes
+    }
+
+    /// The plan's tally.
+    pub fn counts(&self) -> PlanCounts {
+        self.counts
+    }
+
+    /// The camera the plan is for.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    /// Turns the repairs at job indices `failed` (from [`RayCache::failed_repairs`]) into
+    /// full marches and returns those jobs, to be marched and their records put in place
+    /// of the repaired ones before [`RayCache::commit`].
+    pub fn mark_fallbacks(&mut self, failed: &[usize]) -> Vec<RayJob> {
+        let mut out = Vec::with_capacity(failed.len());
+        for &k in failed {
+            if let Some(job) = self.jobs.get_mut(k) {
+                self.fallback[k] = true;
+                job.t_range = None;
+                out.push(*job);
+            }
+        }
+        out
+    }
+}
+
+/// Why a plan and its records do not fit the cache.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CommitError {
+    /// The records are not one per job.
+    #[error("{got} ray records for {expected} jobs")]
+    RecordCount {
+        /// Jobs in the plan.
+        expected: usize,
+        /// Records given.
+        got: usize,
+    },
+    /// The cache changed since the plan was made (plan and commit must alternate).
+    #[error("the frame plan is stale: the ray cache committed another frame after it was made")]
+    StalePlan,
+}
+
+/// Why [`RayCache::render_frame`] failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FrameError<E> {
+    /// The executor failed.
+    #[error("ray executor: {0}")]
+    Executor(E),
+    /// The executor's records did not fit the plan.
+    #[error(transparent)]
+    Commit(#[from] CommitError),
+}
+
+/// The per-pixel cache of the last frame (see the module docs).
+#[derive(Debug, Clone)]
+pub struct RayCache {
+    width: u32,
+    height: u32,
+    config: RayCacheConfig,
+    /// The camera of the cached frame; `None` while nothing usable is cached.
+    camera: Option<Camera>,
+    entries: Vec<RayRecord>,
+    /// `sig_len` floats per pixel.
+    signatures: Vec<f32>,
+    sig_len: usize,
+    generation: u64,
+}
+
+/// A camera whose rays and projections are finite.
+fn usable(c: &Camera) -> bool {
+    c.c2w.iter().flatten().all(|v| v.is_finite())
+        && [c.fx, c.fy, c.cx, c.cy].iter().all(|v| v.is_finite())
+        && c.fx != 0.0
+        && c.fy != 0.0
+}
+
+/// Length of a signature of `grid` (at least 1, so the per-pixel stride is never 0; a
+/// grid without levels has the zero signature).
+fn signature_len(grid: &HashGrid) -> usize {
+    (grid.levels().len().min(SIGNATURE_LEVELS) * grid.features().min(SIGNATURE_MAX_FEATURES)).max(1)
+}
+
+/// The signature of unit-cube point `p`: the features of the coarsest
+/// [`SIGNATURE_LEVELS`] levels, interpolated from the 8 entries each level addresses.
+fn signature(grid: &HashGrid, p: [f32; 3], out: &mut [f32]) {
+    let f = grid.features();
+    let fk = f.min(SIGNATURE_MAX_FEATURES);
+    for (l, level) in grid.levels().iter().take(SIGNATURE_LEVELS).enumerate() {
+        let (idx, _, w) = level.cell(p);
+        let o = &mut out[l * fk..(l + 1) * fk];
+        o.fill(0.0);
+        for c in 0..8 {
+            let base = idx[c] as usize * f;
+            if let Some(e) = grid.params.get(base..base + fk) {
+                for k in 0..fk {
+                    o[k] += w[c] * e[k];
+                }
+            }
+        }
+    }
+}
+
+/// Cosine of two signatures (1 for two zero ones, 0 for one zero one).
+fn cosine(a: &[f32], b: &[f32]) -> f32 {
+    let (mut ab, mut aa, mut bb) = (0f64, 0f64, 0f64);
+    for (x, y) in a.iter().zip(b) {
+        let (x, y) = (f64::from(*x), f64::from(*y));
+        ab += x * y;
+        aa += x * x;
+        bb += y * y;
+    }
+    if aa < 1e-30 && bb < 1e-30 {
+        return 1.0;
+    }
+    if aa < 1e-30 || bb < 1e-30 {
+        return 0.0;
+    }
+    (ab / (aa * bb).sqrt()) as f32
+}
+
+fn hits_any(ray: &Ray, boxes: &[Aabb]) -> bool {
+    boxes.iter().any(|b| b.intersect(ray).is_some())
+}
+
+/// World → image of one camera: continuous pixel coordinates and the distance from
+/// the camera centre.
+struct Projector {
+    w2c: Mat3,
+    centre: Vec3,
+    cam: Camera,
+}
+
+impl Projector {
+    fn new(cam: &Camera) -> Option<Self> {
+        let m = &cam.c2w;
+        let c2w = Mat3::from_cols(
+            Vec3::new(m[0][0], m[1][0], m[2][0]),
+            Vec3::new(m[0][1], m[1][1], m[2][1]),
+            Vec3::new(m[0][2], m[1][2], m[2][2]),
+        );
+        let w2c = c2w.inverse();
+        w2c.is_finite().then_some(Projector { w2c, centre: cam.position(), cam: *cam })
+    }
+
+    fn project(&self, x: Vec3) -> Option<([f32; 2], f32)> {
+        let d = self.w2c * (x - self.centre);
+        let z = -d.z;
+        let in_front = z > 1e-9; // false for NaN too
+        if !in_front {
+            return None;
+        }
+        let px = self.cam.cx + self.cam.fx * d.x / z;
+        let py = self.cam.cy - self.cam.fy * d.y / z;
+        let dist = (x - self.centre).length();
+        (px.is_finite() && py.is_finite() && dist.is_finite()).then_some(([px, py], dist))
+    }
+
+    /// The image rectangle [x0, y0, x1, y1] (pixels, padded by one) holding the
+    /// projection of box `b`, or `None` when a corner is not in front of the camera.
+    fn rect(&self, b: &Aabb) -> Option<[f32; 4]> {
+        let mut r = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
+        for k in 0..8 {
+            let c = Vec3::new(
+                if k & 1 == 0 { b.min.x } else { b.max.x },
+                if k & 2 == 0 { b.min.y } else { b.max.y },
+                if k & 4 == 0 { b.min.z } else { b.max.z },
+            );
+            let ([x, y], _) = self.project(c)?;
+            r = [r[0].min(x), r[1].min(y), r[2].max(x), r[3].max(y)];
+        }
+        Some([r[0] - 1.0, r[1] - 1.0, r[2] + 1.0, r[3] + 1.0])
+    }
+}
+
+/// One pixel's decision.
+#[derive(Debug, Clone, Copy)]
+enum Decision {
+    Reuse,
+    Repair { source: u32, a: f32, b: f32, extended: bool },
+    Full(Why),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Why {
+    Dirty,
+    Unsourced,
+    Miss,
+    Signature,
+    Border,
+}
+
+impl RayCache {
+    /// An empty cache for `width` × `height` frames with the default configuration.
+    pub fn new(width: u32, height: u32) -> Self {
+        Self::with_config(width, height, RayCacheConfig::default())
+    }
+
+    /// An empty cache with the given tunables.
+    pub fn with_config(width: u32, height: u32, config: RayCacheConfig) -> Self {
+        let n = width as usize * height as usize;
+        RayCache {
+            width,
+            height,
+            config,
+            camera: None,
+            entries: vec![RayRecord::default(); n],
+            signatures: Vec::new(),
+            sig_len: 0,
+            generation: 0,
+        }
+    }
+
+    /// The tunables.
+    pub fn config(&self) -> &RayCacheConfig {
+        &self.config
+    }
+
+    /// Forgets the cached frame (the next one is marched in full).
+    pub fn invalidate(&mut self) {
+        self.camera = None;
+        self.generation += 1;
+    }
+
+    /// Whether a frame is cached.
+    pub fn is_valid(&self) -> bool {
+        self.camera.is_some()
+    }
+
+    /// The cached record of pixel `p` (row-major), while a frame is cached.
+    pub fn entry(&self, p: usize) -> Option<&RayRecord> {
+        self.camera.and(self.entries.get(p))
+    }
+
+    /// Decides, per pixel of `camera`'s frame, whether to reuse, repair or re-march it
+    /// (see the module docs), for `model` (the executor's) after `change`.
+    pub fn plan(&self, model: &NerfModel, camera: &Camera, change: &SceneChange) -> FramePlan {
+        let n = camera.width as usize * camera.height as usize;
+        let store = usable(camera);
+        let boxes: Option<&[Aabb]> = match change {
+            SceneChange::Unchanged => Some(&[]),
+            SceneChange::Dirty(b) if b.iter().all(|b| b.min.is_finite() && b.max.is_finite()) => Some(b),
+            // A box that is not finite could hold anything.
+            SceneChange::Dirty(_) | SceneChange::Everything => None,
+        };
+        let cached = self.camera.filter(|c| {
+            c.width == camera.width && c.height == camera.height && self.sig_len == signature_len(&model.field.grid)
+        });
+        let decisions: Vec<Decision> = match (cached, boxes, store) {
+            (Some(_), None, true) => vec![Decision::Full(Why::Dirty); n],
+            (Some(prev), Some(boxes), true) if prev == *camera => self.decide_still(camera, boxes),
+            (Some(_), Some(boxes), true) => match Projector::new(camera) {
+                Some(proj) => self.decide_moved(model, camera, &proj, boxes),
+                None => vec![Decision::Full(Why::Unsourced); n],
+            },
+            _ => vec![Decision::Full(Why::Unsourced); n],
+        };
+        let mut plan = FramePlan {
+            camera: *camera,
+            generation: self.generation,
+            jobs: Vec::new(),
+            sources: Vec::new(),
+            fallback: Vec::new(),
+            job_of_pixel: vec![NONE; n],
+            modes: vec![PixelMode::Reused; n],
+            counts: PlanCounts::default(),
+            store,
+        };
+        let c = &mut plan.counts;
+        for (p, d) in decisions.iter().enumerate() {
+            let (job, source, mode) = match *d {
+                Decision::Reuse => {
+                    c.reused += 1;
+                    continue;
+                }
+                Decision::Repair { source, a, b, extended } => {
+                    c.repaired += 1;
+                    c.occlusion_extended += usize::from(extended);
+                    (RayJob::ranged(p as u32, a, b), source, PixelMode::Repaired)
+                }
+                Decision::Full(why) => {
+                    c.remarched += 1;
+                    match why {
+                        Why::Dirty => c.dirty += 1,
+                        Why::Unsourced => c.unsourced += 1,
+                        Why::Miss => c.miss_rejects += 1,
+                        Why::Signature => c.signature_rejects += 1,
+                        Why::Border => c.border += 1,
+                    }
+                    (RayJob::full(p as u32), NONE, PixelMode::Remarched)
+                }
+            };
+            plan.job_of_pixel[p] = plan.jobs.len() as u32;
+            plan.modes[p] = mode;
+            plan.jobs.push(job);
+            plan.sources.push(source);
+        }
+        plan.fallback = vec![false; plan.jobs.len()];
+        plan
+    }
+
+    /// Same camera: reuse every pixel whose ray misses the dirty boxes. Only the pixels
+    /// inside a box's projected rectangle can meet it (a box wholly in front of the
+    /// camera projects into the hull of its corners), so only those rays are tested.
+    fn decide_still(&self, camera: &Camera, boxes: &[Aabb]) -> Vec<Decision> {
+        let n = camera.width as usize * camera.height as usize;
+        if boxes.is_empty() {
+            return vec![Decision::Reuse; n];
+        }
+        let w = camera.width as usize;
+        let everywhere = [f32::NEG_INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::INFINITY];
+        let rects: Vec<[f32; 4]> = match Projector::new(camera) {
+            Some(proj) => boxes.iter().map(|b| proj.rect(b).unwrap_or(everywhere)).collect(),
+            None => vec![everywhere; boxes.len()],
+        };
+        (0..n)
+            .into_par_iter()
+            .map(|p| {
+                let (x, y) = ((p % w) as f32 + 0.5, (p / w) as f32 + 0.5);
+                let near = rects.iter().any(|r| x >= r[0] && y >= r[1] && x <= r[2] && y <= r[3]);
+                if near && hits_any(&camera.pixel_ray((p % w) as u32, (p / w) as u32), boxes) {
+                    Decision::Full(Why::Dirty)
+                } else {
+                    Decision::Reuse
+                }
+            })
+            .collect()
+    }
+
+    /// Camera moved: forward splat of the cached key points with a z-test, then one
+    /// prediction per pixel.
+    fn decide_moved(&self, model: &NerfModel, camera: &Camera, proj: &Projector, boxes: &[Aabb]) -> Vec<Decision> {
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let n = w * h;
+        // Where each cached surface point lands in the new view (NaN: nowhere, or its
+        // fabric changed), and the nearest one per pixel.
+        let landed: Vec<([f32; 2], f32)> = self
+            .entries
+            .par_iter()
+            .map(|e| {
+                let k = Vec3::from_array(e.key_world);
+                if !e.is_hit() || boxes.iter().any(|b| b.contains(k)) {
+                    return ([f32::NAN; 2], f32::INFINITY);
+                }
+                proj.project(k).unwrap_or(([f32::NAN; 2], f32::INFINITY))
+            })
+            .collect();
+        let mut zbuf = vec![f32::INFINITY; n];
+        let mut winner = vec![NONE; n];
+        for (q, &([x, y], dist)) in landed.iter().enumerate() {
+            if !(x >= 0.0 && y >= 0.0 && x < w as f32 && y < h as f32) {
+                continue;
+            }
+            let p = (y as usize).min(h - 1) * w + (x as usize).min(w - 1);
+            if dist < zbuf[p] {
+                zbuf[p] = dist;
+                winner[p] = q as u32;
+            }
+        }
+        let grid = &model.field.grid;
+        let step = model.march_params().step;
+        let cfg = self.config;
+        let footprint = 1.0 / camera.fx.abs().min(camera.fy.abs());
+        let centre = |q: usize| [(q % w) as f32 + 0.5, (q / w) as f32 + 0.5];
+        let pixel_at = |x: f32, y: f32| -> Option<usize> {
+            (x >= 0.0 && y >= 0.0 && x < w as f32 && y < h as f32)
+                .then(|| (y as usize).min(h - 1) * w + (x as usize).min(w - 1))
+        };
+        let sl = self.sig_len;
+        (0..n)
+            .into_par_iter()
+            .map(|p| {
+                let (i, j) = (p % w, p / w);
+                let ray = camera.pixel_ray(i as u32, j as u32);
+                if hits_any(&ray, boxes) {
+                    return Decision::Full(Why::Dirty);
+                }
+                // The entry this pixel sees now: the splat that won it, else the inverse
+                // warp's fixed point from its own entry.
+                let mut q = winner[p];
+                if q == NONE {
+                    let c = centre(p);
+                    let mut cur = p;
+                    for _ in 0..cfg.fixed_point_iterations.max(1) {
+                        let [x, y] = landed[cur].0;
+                        if x.is_nan() {
+                            break;
+                        }
+                        let cc = centre(cur);
+                        let Some(next) = pixel_at(c[0] - (x - cc[0]), c[1] - (y - cc[1])) else { break };
+                        if landed[next].0[0].is_nan() {
+                            break;
+                        }
+                        cur = next;
+                        q = next as u32;
+                    }
+                }
+                if q == NONE {
+                    return Decision::Full(Why::Unsourced);
+                }
+                let qi = q as usize;
+                let e = &self.entries[qi];
+                if cfg.border_guard {
+                    let [x, y] = landed[qi].0;
+                    let cq = centre(qi);
+                    let guard = (x - cq[0]).abs().max((y - cq[1]).abs()).ceil() + 1.0;
+                    let (fi, fj) = (i as f32, j as f32);
+                    if !(fi >= guard && fj >= guard && fi < w as f32 - guard && fj < h as f32 - guard) {
+                        return Decision::Full(Why::Border);
+                    }
+                }
+                // The new ray's closest approach to the entry's key point.
+                let key = Vec3::from_array(e.key_world);
+                let t_pred = (key - ray.origin).dot(ray.dir);
+                let ahead = t_pred > 0.0; // false for NaN too
+                if !ahead {
+                    return Decision::Full(Why::Miss);
+                }
+                let closest = ray.at(t_pred);
+                let miss = (closest - key).length();
+                let close_enough = miss <= cfg.max_miss_px * footprint * t_pred;
+                if !close_enough {
+                    return Decision::Full(Why::Miss);
+                }
+                // Does the predicted canonical point read the entries the cached one did?
+                let predicted = Vec3::from_array(e.key_canonical) + (closest - key);
+                let mut sig = [0f32; SIGNATURE_MAX];
+                signature(grid, model.cube.to_unit(predicted), &mut sig[..sl]);
+                let similar = cosine(&sig[..sl], &self.signatures[qi * sl..(qi + 1) * sl]) >= cfg.min_cosine;
+                if !similar {
+                    return Decision::Full(Why::Signature);
+                }
+                let shift = t_pred - e.depth;
+                let margin = cfg.margin_steps * step + shift.abs() + 2.0 * miss;
+                let mut a = e.interval[0] + shift - margin;
+                let b = e.interval[1] + shift + margin;
+                // A nearer cached surface splatted beside this pixel may now cover it.
+                let mut near = f32::INFINITY;
+                for dj in -1i64..=1 {
+                    for di in -1i64..=1 {
+                        let (x, y) = (i as i64 + di, j as i64 + dj);
+                        if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+                            near = near.min(zbuf[y as usize * w + x as usize]);
+                        }
+                    }
+                }
+                let extended = near < a;
+                if extended {
+                    a = near - margin;
+                }
+                if !(a.is_finite() && b.is_finite()) {
+                    return Decision::Full(Why::Miss);
+                }
+                Decision::Repair { source: q, a: a.max(0.0), b, extended }
+            })
+            .collect()
+    }
+
+    /// Job indices of `plan`'s repairs whose records moved the opacity by more than
+    /// [`RayCacheConfig::max_opacity_change`] from the entry they were predicted from
+    /// (or are not finite): their surface left the interval.
+    pub fn failed_repairs(&self, plan: &FramePlan, records: &[RayRecord]) -> Vec<usize> {
+        plan.sources
+            .iter()
+            .zip(records)
+            .enumerate()
+            .filter_map(|(k, (&src, r))| {
+                let e = self.entries.get(src as usize)?;
+                let ok = r.rgba.iter().all(|v| v.is_finite())
+                    && (r.rgba[3] - e.rgba[3]).abs() <= self.config.max_opacity_change;
+                (!ok).then_some(k)
+            })
+            .collect()
+    }
+
+    /// Stores `records` (one per `plan` job, in order) with their signatures, fills the
+    /// reused pixels from the cache, and returns the frame and its counts. The frame's
+    /// `density_samples` are the records' samples; `colour_samples` are not reported
+    /// through records (0; a [`CpuExecutor`] counts them).
+    pub fn commit(
+        &mut self,
+        model: &NerfModel,
+        plan: FramePlan,
+        records: &[RayRecord],
+    ) -> Result<(RenderedView, FrameCounts), CommitError> {
+        if plan.generation != self.generation {
+            return Err(CommitError::StalePlan);
+        }
+        if records.len() != plan.jobs.len() {
+            return Err(CommitError::RecordCount { expected: plan.jobs.len(), got: records.len() });
+        }
+        let cam = plan.camera;
+        let n = cam.width as usize * cam.height as usize;
+        let grid = &model.field.grid;
+        let sl = signature_len(grid);
+        if self.width != cam.width || self.height != cam.height || self.sig_len != sl || self.entries.len() != n {
+            // Only a plan that marches every pixel can be made for a resized cache.
+            self.width = cam.width;
+            self.height = cam.height;
+            self.sig_len = sl;
+            self.entries = vec![RayRecord::default(); n];
+            self.signatures = vec![0.0; n * sl];
+        }
+        // One pass over the pixels: a reused pixel is read from its entry, a marched one
+        // written to the frame and stored with its new signature.
+        let mut rgba = vec![0f32; 4 * n];
+        let mut depth = vec![0f32; n];
+        let job_of = &plan.job_of_pixel;
+        self.entries
+            .par_iter_mut()
+            .zip(self.signatures.par_chunks_mut(sl))
+            .zip(rgba.par_chunks_mut(4))
+            .zip(depth.par_iter_mut())
+            .enumerate()
+            .for_each(|(p, (((entry, sig), px), d))| {
+                let job = job_of[p];
+                if job != NONE {
+                    let r = &records[job as usize];
+                    *entry = *r;
+                    sig.fill(0.0);
+                    if r.is_hit() {
+                        signature(grid, model.cube.to_unit(Vec3::from_array(r.key_canonical)), sig);
+                    }
+                }
+                px.copy_from_slice(&entry.rgba);
+                *d = entry.depth;
+            });
+        let fallbacks = plan.fallback.iter().filter(|f| **f).count();
+        let density_samples = records.iter().map(|r| u64::from(r.samples)).sum();
+        let counts = FrameCounts {
+            reused: plan.counts.reused,
+            repaired: plan.counts.repaired - fallbacks,
+            remarched: plan.counts.remarched,
+            repair_fallbacks: fallbacks,
+            plan: plan.counts,
+            density_samples,
+        };
+        self.camera = plan.store.then_some(cam);
+        self.generation += 1;
+        let view =
+            RenderedView { width: cam.width, height: cam.height, rgba, depth, density_samples, colour_samples: 0 };
+        Ok((view, counts))
+    }
+
+    /// One frame: plan, march the jobs with `executor`, re-march failed repairs in full,
+    /// commit. The frame's `density_samples` include the discarded first marches of the
+    /// fallbacks.
+    pub fn render_frame<X: RayExecutor>(
+        &mut self,
+        executor: &mut X,
+        camera: &Camera,
+        change: &SceneChange,
+    ) -> Result<(RenderedView, FrameCounts), FrameError<X::Error>> {
+        let mut plan = self.plan(executor.model(), camera, change);
+        let mut records = executor.execute(camera, plan.jobs()).map_err(FrameError::Executor)?;
+        if records.len() != plan.jobs.len() {
+            return Err(CommitError::RecordCount { expected: plan.jobs.len(), got: records.len() }.into());
+        }
+        let failed = self.failed_repairs(&plan, &records);
+        let mut wasted = 0u64;
+        if !failed.is_empty() {
+            let jobs = plan.mark_fallbacks(&failed);
+            let again = executor.execute(camera, &jobs).map_err(FrameError::Executor)?;
+            if again.len() != jobs.len() {
+                return Err(CommitError::RecordCount { expected: jobs.len(), got: again.len() }.into());
+            }
+            for (&k, r) in failed.iter().zip(again) {
+                wasted += u64::from(records[k].samples);
+                records[k] = r;
+            }
+        }
+        let (mut view, mut counts) = self.commit(executor.model(), plan, &records)?;
+        view.density_samples += wasted;
+        counts.density_samples += wasted;
+        Ok((view, counts))
+    }
+}
