@@ -1,7 +1,10 @@
-//! `cargo xtask bench display [--seconds S]`: frame time of the CPU reference renderer
-//! and the wgpu renderer (lavapipe, or a real GPU) at 512² on the trained tapestry
-//! (crates/display/examples/render_bench.rs), printed as Markdown. Trains the tapestry
-//! first (S seconds, default 120) unless `--model M --data D` are given.
+//! `cargo xtask bench display [--seconds S | --model M --data D] [--gpu-frames K]`: frame
+//! time of the CPU reference renderer and the wgpu renderer (lavapipe, or a real GPU) at
+//! 512² on the trained tapestry (crates/display/examples/render_bench.rs), then the ray
+//! cache and the static / dynamic-scaling frame times with the CPU renderer and with the
+//! wgpu renderer (examples/ray_cache_bench.rs; K frames per scenario on the GPU, default
+//! 3: lavapipe takes ~25 s a frame), printed as Markdown. Trains the tapestry first (S
+//! seconds, default 120) unless `--model M --data D` are given.
 
 use anyhow::{Context, Result};
 use std::path::Path;
@@ -27,5 +30,13 @@ pub fn bench_display(root: &Path, args: &[String]) -> Result<()> {
         root,
         "cargo",
         &["run", "--release", "-p", "selvedge-display", "--example", "render_bench", "--", &model, &data],
-    )
+    )?;
+    let cache = ["run", "--release", "-p", "selvedge-display", "--example", "ray_cache_bench", "--"];
+    let mut cpu: Vec<&str> = cache.to_vec();
+    cpu.extend([model.as_str(), data.as_str()]);
+    run(root, "cargo", &cpu)?;
+    let frames = flag(args, "--gpu-frames").unwrap_or("3");
+    let mut gpu: Vec<&str> = cache.to_vec();
+    gpu.extend([model.as_str(), data.as_str(), "--gpu", "--frames", frames]);
+    run(root, "cargo", &gpu)
 }

@@ -9,8 +9,9 @@
 //!   displacement evaluation and the deformation network against the solver.
 //! - `cargo xtask bench deform [--seconds S]`: a trained tapestry rendered deformed
 //!   against the generator's ground truth.
-//! - `cargo xtask bench display [--seconds S | --model M --data D]`: CPU and wgpu frame
-//!   times at 512² with the GPU's PSNR against the CPU.
+//! - `cargo xtask bench display [--seconds S | --model M --data D] [--gpu-frames K]`: CPU
+//!   and wgpu frame times at 512² with the GPU's PSNR against the CPU, then the ray cache
+//!   (press, orbit, pinch zoom) and the static / dynamic-scaling frame times on both.
 //! - `cargo xtask bench perception`: the 1 kHz perception pipeline with ten contacts —
 //!   CPU share, per-tick cost, real-time lateness, position and attitude error.
 

@@ -1,14 +1,16 @@
-//! Ray-cache benchmark (DESIGN §6, §9): frame time of the ray cache against a full render
-//! of the same frame with the CPU reference renderer, with the cached frame's PSNR
-//! against that full render, on a trained model at SIZE² (default 512²). Scenarios:
+//! Ray-cache and frame-time benchmark (DESIGN §6, §9; the paper's Fig. 2): frame time of
+//! the ray cache against a full render of the same frame by the same renderer (the CPU
+//! reference, or with `--gpu` the wgpu renderer: lavapipe or a real GPU), with the cached
+//! frame's PSNR against that full render, on a trained model at SIZE² (default 512²).
+//! Scenarios: (s) a static view, rendered in full every frame (and, cached, reused);
 //! (a) a still view while a local press deepens (2 mm → 2 cm, radius 8 cm, at the sheet
 //! centre; the physics' dirty region is the press's bounding square); (b) a slow orbit,
-//! 0.5° per frame about the vertical axis through the scene centre; (c) a pinch zoom,
-//! focal length × 1.02 per frame. Ten timed frames each after one that fills the cache.
-//! Prints Markdown.
+//! 0.5° per frame about the vertical axis through the scene centre; (c) a pinch zoom —
+//! the paper's dynamic scaling — focal length × 1.02 per frame. FRAMES timed frames each
+//! (default 10) after one that fills the cache. Prints Markdown.
 //!
-//! Usage: ray_cache_bench MODEL DATA [SIZE]  (DATA holds transforms_test.json and
-//! scene.toml; the first test view is the camera)
+//! Usage: ray_cache_bench MODEL DATA [--size N] [--frames K] [--gpu]  (DATA holds
+//! transforms_test.json and scene.toml; the first test view is the camera)
 
 use std::path::Path;
 
@@ -16,16 +18,16 @@ use glam::{Mat3, Vec3};
 use selvedge_core::camera::Camera;
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
+use selvedge_core::deform::DeformedSampler;
 use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::psnr;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::{RenderOptions, RenderedView};
+use selvedge_display::gpu::{FrameTarget, GpuContext, GpuDeformation, GpuExecutor, GpuModel, GpuRenderer};
 use selvedge_display::ray_cache::{CpuExecutor, FrameCounts, RayCache, SceneChange};
 use selvedge_synth::shapes::{PressShape, SHAPE_SPACING_M};
 use selvedge_types::scene::DisplacementField;
 use selvedge_types::{Clock, MaterialRegion, MonotonicClock};
-
-const FRAMES: usize = 10;
 
 fn over_white(v: &RenderedView) -> Vec<f32> {
     v.rgba.chunks_exact(4).flat_map(|p| [0, 1, 2].map(|c| p[c] * p[3] + (1.0 - p[3]))).collect()
@@ -75,6 +77,84 @@ fn orbit(cam: &Camera, deg: f32) -> Camera {
     Camera { c2w, ..*cam }
 }
 
+/// Who marches: the CPU reference, or the wgpu renderer with its buffers.
+enum Backend {
+    Cpu,
+    Gpu { ctx: Box<GpuContext>, renderer: GpuRenderer, gpu: GpuModel, target: FrameTarget },
+}
+
+impl Backend {
+    fn name(&self) -> String {
+        match self {
+            Backend::Cpu => {
+                let threads = std::thread::available_parallelism().map_or(1, |v| v.get());
+                format!("CPU reference renderer ({threads} threads)")
+            }
+            Backend::Gpu { ctx, .. } => format!("wgpu: {}", ctx.adapter().name),
+        }
+    }
+
+    /// The deformation on the device (GPU only; uploaded or rewritten in place).
+    fn upload(&self, sampler: &DeformedSampler<'_>, slot: &mut Option<GpuDeformation>) {
+        if let Backend::Gpu { ctx, .. } = self {
+            let r = match slot {
+                Some(d) => d.update(ctx, sampler),
+                None => GpuDeformation::upload(ctx, sampler).map(|d| *slot = Some(d)),
+            };
+            r.unwrap_or_else(|e| fail(e.to_string()));
+        }
+    }
+
+    /// A full render of the frame.
+    fn full(
+        &self,
+        model: &NerfModel,
+        cam: &Camera,
+        sampler: Option<&DeformedSampler<'_>>,
+        deformation: Option<&GpuDeformation>,
+        opts: &RenderOptions,
+    ) -> RenderedView {
+        match (self, sampler) {
+            (Backend::Cpu, None) => model.render_view(cam, opts),
+            (Backend::Cpu, Some(s)) => model.render_deformed(cam, s, opts).view,
+            (Backend::Gpu { ctx, renderer, gpu, .. }, _) => match deformation {
+                Some(d) => renderer.render_deformed(ctx, model, gpu, d, cam, opts),
+                None => renderer.render(ctx, model, gpu, cam, opts),
+            }
+            .unwrap_or_else(|e| fail(e.to_string())),
+        }
+    }
+
+    /// A cached frame.
+    #[allow(clippy::too_many_arguments)]
+    fn cached(
+        &self,
+        cache: &mut RayCache,
+        model: &NerfModel,
+        cam: &Camera,
+        change: &SceneChange,
+        sampler: Option<&DeformedSampler<'_>>,
+        deformation: Option<&GpuDeformation>,
+        opts: RenderOptions,
+    ) -> (RenderedView, FrameCounts) {
+        match self {
+            Backend::Cpu => cache
+                .render_frame(&mut CpuExecutor::new(model, sampler, opts), cam, change)
+                .unwrap_or_else(|e| fail(e.to_string())),
+            Backend::Gpu { ctx, renderer, gpu, target } => {
+                let mut x = GpuExecutor::new(ctx, renderer, model, gpu, target);
+                x.deformation = deformation;
+                x.opts = opts;
+                cache.render_frame(&mut x, cam, change).unwrap_or_else(|e| fail(e.to_string()))
+            }
+        }
+    }
+}
+
+fn flag<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
+    args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).map(String::as_str)
+}
+
 fn report(name: &str, frames: &[Frame], n: usize) {
     for (k, f) in frames.iter().enumerate() {
         eprintln!(
@@ -98,14 +178,18 @@ fn report(name: &str, frames: &[Frame], n: usize) {
     let samples = |g: fn(&Frame) -> u64| frames.iter().map(|f| g(f) as f64).sum::<f64>() / frames.len().max(1) as f64;
     let setup = mean_std(&frames.iter().map(|f| f.setup_ms).collect::<Vec<_>>());
     println!(
-        "| {name} | {cm:.0} ± {cs:.0} | {fm:.0} ± {fs:.0} | {:.1}× | {worst:.1} / {mean_psnr:.1} | {:.1} / {:.1} / {:.1} / {:.2} | {:.2} / {:.2} | {} |",
+        "| {name} | {cm:.0} ± {cs:.0} | {fm:.0} ± {fs:.0} | {:.1}× | {worst:.1} / {mean_psnr:.1} | {:.1} / {:.1} / {:.1} / {:.2} | {:.2} / {} | {} |",
         fm / cm,
         share(|c| c.reused),
         share(|c| c.repaired),
         share(|c| c.remarched),
         share(|c| c.repair_fallbacks),
         samples(|f| f.counts.density_samples) / n as f64,
-        samples(|f| f.full_samples) / n as f64,
+        // The GPU renderer does not count a full frame's samples.
+        match samples(|f| f.full_samples) {
+            0.0 => "—".to_string(),
+            s => format!("{:.2}", s / n as f64),
+        },
         if setup.0 > 0.0 { format!("{:.0} ± {:.0}", setup.0, setup.1) } else { "—".into() },
     );
 }
@@ -113,15 +197,17 @@ fn report(name: &str, frames: &[Frame], n: usize) {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 3 {
-        eprintln!("usage: ray_cache_bench MODEL DATA [SIZE]");
+        eprintln!("usage: ray_cache_bench MODEL DATA [--size N] [--frames K] [--gpu]");
         std::process::exit(2);
     }
     let model: NerfModel = checkpoint::load(Path::new(&args[1])).unwrap_or_else(|e| fail(e.to_string()));
     let data = Path::new(&args[2]);
-    let size: u32 = match args.get(3) {
-        None => 512,
-        Some(s) => s.parse().ok().filter(|v| *v > 0).unwrap_or_else(|| fail(format!("SIZE {s:?} is not a size"))),
+    let number = |name: &str, default: u32| match flag(&args, name) {
+        None => default,
+        Some(s) => s.parse().ok().filter(|v| *v > 0).unwrap_or_else(|| fail(format!("{name} {s:?} is not a count"))),
     };
+    let size = number("--size", 512);
+    let frames_per = number("--frames", 10) as usize;
     let (_, rest) = RestSheet::from_scene_file(&data.join("scene.toml")).unwrap_or_else(|e| fail(e.to_string()));
     let cams = Dataset::load_cameras_only(data, "test").unwrap_or_else(|e| fail(e.to_string()));
     let Some(first) = cams.frames.first() else { fail("the test split has no views".into()) };
@@ -130,6 +216,38 @@ fn main() {
     let clock = MonotonicClock::new();
     let n = (size * size) as usize;
     let ms = |t0| clock.now().seconds_since(t0) * 1e3;
+    let backend = if args.iter().any(|a| a == "--gpu") {
+        let ctx = Box::new(GpuContext::new().unwrap_or_else(|e| fail(e.to_string())));
+        let renderer = GpuRenderer::new(&ctx).unwrap_or_else(|e| fail(e.to_string()));
+        let gpu = GpuModel::upload(&ctx, &model).unwrap_or_else(|e| fail(e.to_string()));
+        let target = renderer.target(&ctx, size, size).unwrap_or_else(|e| fail(e.to_string()));
+        // One frame first: the driver compiles the pipelines on first use.
+        let _ = renderer.render(&ctx, &model, &gpu, &cam0.resized(16, 16), &opts);
+        Backend::Gpu { ctx, renderer, gpu, target }
+    } else {
+        Backend::Cpu
+    };
+
+    // (s) Static view: a full render every frame; cached, every pixel is reused.
+    let mut cache = RayCache::new(size, size);
+    backend.cached(&mut cache, &model, &cam0, &SceneChange::Unchanged, None, None, opts);
+    let mut static_frames = Vec::new();
+    for _ in 0..frames_per {
+        let t0 = clock.now();
+        let (got, counts) = backend.cached(&mut cache, &model, &cam0, &SceneChange::Unchanged, None, None, opts);
+        let cached_ms = ms(t0);
+        let t0 = clock.now();
+        let full = backend.full(&model, &cam0, None, None, &opts);
+        let full_ms = ms(t0);
+        static_frames.push(Frame {
+            cached_ms,
+            full_ms,
+            setup_ms: 0.0,
+            psnr_db: psnr_db(&got, &full),
+            counts,
+            full_samples: full.density_samples,
+        });
+    }
 
     // (a) Still view, a press deepening at the sheet centre.
     let sheet = rest.sheet().clone();
@@ -148,9 +266,9 @@ fn main() {
             t_max: p.centre_m[1] + p.radius_m,
         }
     };
-    let mut fields: Vec<DisplacementField> = (1..=FRAMES)
+    let mut fields: Vec<DisplacementField> = (1..=frames_per)
         .map(|k| {
-            let depth = 0.02 * k as f64 / FRAMES as f64;
+            let depth = 0.02 * k as f64 / frames_per as f64;
             press(depth).field(&sheet, SHAPE_SPACING_M).unwrap_or_else(|e| fail(e.to_string()))
         })
         .collect();
@@ -160,22 +278,21 @@ fn main() {
     fields.insert(0, zero);
     let maps: Vec<_> = fields.iter().map(|f| rest.deform(f, "press").unwrap_or_else(|e| fail(e.to_string()))).collect();
     let mut cache = RayCache::new(size, size);
-    cache
-        .render_frame(&mut CpuExecutor::new(&model, None, opts), &cam0, &SceneChange::Unchanged)
-        .unwrap_or_else(|e| fail(e.to_string()));
+    backend.cached(&mut cache, &model, &cam0, &SceneChange::Unchanged, None, None, opts);
     let mut press_frames = Vec::new();
-    for k in 1..=FRAMES {
+    let mut on_device = None;
+    for k in 1..=frames_per {
         let t0 = clock.now();
         let sampler = model.deformed_sampler(&maps[k]);
+        backend.upload(&sampler, &mut on_device);
         let setup_ms = ms(t0);
         let t0 = clock.now();
         let change = SceneChange::deformation(&maps[k - 1], &maps[k], Some(&region));
-        let (got, counts) = cache
-            .render_frame(&mut CpuExecutor::new(&model, Some(&sampler), opts), &cam0, &change)
-            .unwrap_or_else(|e| fail(e.to_string()));
+        let (got, counts) =
+            backend.cached(&mut cache, &model, &cam0, &change, Some(&sampler), on_device.as_ref(), opts);
         let cached_ms = ms(t0);
         let t0 = clock.now();
-        let full = model.render_deformed(&cam0, &sampler, &opts).view;
+        let full = backend.full(&model, &cam0, Some(&sampler), on_device.as_ref(), &opts);
         let full_ms = ms(t0);
         press_frames.push(Frame {
             cached_ms,
@@ -190,18 +307,16 @@ fn main() {
     // (b) and (c): camera motion over the scene at rest.
     let motion = |step: &dyn Fn(&Camera) -> Camera| -> Vec<Frame> {
         let mut cache = RayCache::new(size, size);
-        let mut exec = CpuExecutor::new(&model, None, opts);
         let mut cam = cam0;
-        cache.render_frame(&mut exec, &cam, &SceneChange::Unchanged).unwrap_or_else(|e| fail(e.to_string()));
+        backend.cached(&mut cache, &model, &cam, &SceneChange::Unchanged, None, None, opts);
         let mut out = Vec::new();
-        for _ in 0..FRAMES {
+        for _ in 0..frames_per {
             cam = step(&cam);
             let t0 = clock.now();
-            let (got, counts) =
-                cache.render_frame(&mut exec, &cam, &SceneChange::Unchanged).unwrap_or_else(|e| fail(e.to_string()));
+            let (got, counts) = backend.cached(&mut cache, &model, &cam, &SceneChange::Unchanged, None, None, opts);
             let cached_ms = ms(t0);
             let t0 = clock.now();
-            let full = model.render_view(&cam, &opts);
+            let full = backend.full(&model, &cam, None, None, &opts);
             let full_ms = ms(t0);
             out.push(Frame {
                 cached_ms,
@@ -217,14 +332,12 @@ fn main() {
     let orbit_frames = motion(&|c| orbit(c, 0.5));
     let zoom_frames = motion(&|c| Camera { fx: c.fx * 1.02, fy: c.fy * 1.02, ..*c });
 
-    let threads = std::thread::available_parallelism().map_or(1, |v| v.get());
-    println!(
-        "### Ray cache, {size}×{size}, CPU reference executor ({threads} threads), {FRAMES} frames per scenario\n"
-    );
+    println!("### Ray cache, {size}×{size}, {}, {frames_per} frames per scenario\n", backend.name());
     println!(
         "| scenario | cached frame (ms) | full render (ms) | speed-up | PSNR vs full, worst / mean (dB) | reused / repaired / re-marched / fallback (% px) | density samples per px, cached / full | deformation setup (ms, both) |"
     );
     println!("|---|---:|---:|---:|---:|---:|---:|---:|");
+    report("(s) static view", &static_frames, n);
     report("(a) still view, press 2 mm → 2 cm, R 8 cm", &press_frames, n);
     report("(b) orbit 0.5°/frame", &orbit_frames, n);
     report("(c) pinch zoom ×1.02/frame", &zoom_frames, n);
@@ -233,6 +346,15 @@ fn main() {
          the deformation setup (marking the occupancy cells the bands may meet) is shared by \
          both renderers and not in either column. PSNR over white."
     );
+    println!("\nFrames per second (mean frame time; the paper's Fig. 2 pair is static view and dynamic scaling):\n");
+    println!("| | static view | dynamic scaling (pinch zoom) |");
+    println!("|---|---:|---:|");
+    let fps = |f: &[Frame], full: bool| {
+        let (m, s) = mean_std(&f.iter().map(|x| if full { x.full_ms } else { x.cached_ms }).collect::<Vec<_>>());
+        format!("{m:.1} ± {s:.1} ms, {:.2} FPS", 1e3 / m)
+    };
+    println!("| full render | {} | {} |", fps(&static_frames, true), fps(&zoom_frames, true));
+    println!("| ray cache | {} | {} |", fps(&static_frames, false), fps(&zoom_frames, false));
     for (name, frames) in [("press", &press_frames), ("orbit", &orbit_frames), ("zoom", &zoom_frames)] {
         let p = frames.iter().map(|f| f.counts.plan).fold((0, 0, 0, 0, 0, 0), |a, c| {
             (

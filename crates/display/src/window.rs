@@ -4,6 +4,12 @@
 //! borderless fullscreen; Escape or closing the window ends it. With `frames` it presents
 //! that many frames and exits, saving the last presented surface as a PNG when
 //! `screenshot` is set (the window test compares it with the headless render).
+//!
+//! The camera is live ([`CameraRig`]): a left-button drag or the arrow keys orbit the
+//! view, the wheel, a touchpad pinch or +/− zoom it, R resets; [`Motion`] moves it by
+//! itself each frame (a scripted visit, tests). A frame whose camera changed is rendered
+//! through the [`RayCache`] with the [`GpuExecutor`]: only the jobs it plans are marched,
+//! into the same image buffer the blit reads, so reused pixels keep their last values.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -12,13 +18,16 @@ use selvedge_core::camera::Camera;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::RenderOptions;
 use selvedge_core::rgba::RgbaImage;
+use selvedge_types::{Clock, MonotonicClock};
 use winit::application::ApplicationHandler;
-use winit::event::{ElementState, KeyEvent, WindowEvent};
+use winit::event::{ElementState, KeyEvent, MouseButton, MouseScrollDelta, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Fullscreen, Window, WindowId};
 
-use crate::gpu::{read_bytes, FrameTarget, GpuContext, GpuError, GpuModel, GpuRenderer};
+use crate::camera_rig::CameraRig;
+use crate::gpu::{read_bytes, FrameTarget, GpuContext, GpuError, GpuExecutor, GpuModel, GpuRenderer};
+use crate::ray_cache::{FrameCounts, RayCache, SceneChange};
 use crate::shader_types::{validate_wgsl, BlitParams, BLIT_WGSL, BLIT_WGSL_PATH};
 
 /// How the window is shown.
@@ -36,6 +45,26 @@ pub struct WindowOptions {
     pub background: [f32; 3],
     /// Window title.
     pub title: String,
+    /// How the camera moves by itself after each presented frame.
+    pub motion: Motion,
+}
+
+/// A camera motion applied once per frame (a scripted visit; the window tests).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// Orbit about the vertical axis, degrees per frame.
+    pub orbit_deg: f32,
+    /// Zoom factor per frame (1: none).
+    pub zoom: f32,
+}
+
+impl Motion {
+    /// No motion.
+    pub const NONE: Motion = Motion { orbit_deg: 0.0, zoom: 1.0 };
+
+    fn moves(&self) -> bool {
+        self.orbit_deg != 0.0 || self.zoom != 1.0
+    }
 }
 
 impl Default for WindowOptions {
@@ -48,6 +77,7 @@ impl Default for WindowOptions {
             screenshot: None,
             background: [1.0; 3],
             title: "Selvedge".into(),
+            motion: Motion::NONE,
         }
     }
 }
@@ -62,6 +92,15 @@ pub struct WindowReport {
     /// Where the screenshot went, and whether it was read from the presented surface
     /// (`true`) or, where the surface cannot be copied, from the image that was blitted.
     pub screenshot: Option<(PathBuf, bool)>,
+    /// Frames that were rendered (the camera had changed), and their render time (ray
+    /// cache planning, marching and readback), mean and standard deviation in ms.
+    pub rendered: u32,
+    /// Mean and standard deviation of the render time, ms.
+    pub render_ms: (f64, f64),
+    /// Pixels reused, repaired and re-marched over all rendered frames.
+    pub pixels: [u64; 3],
+    /// The camera of the last presented frame (c2w rows, fx, fy, cx, cy).
+    pub last_camera: Option<([[f32; 4]; 3], [f32; 4])>,
 }
 
 struct Surface {
@@ -74,10 +113,66 @@ struct Surface {
     copyable: bool,
 }
 
+/// The live scene: the renderer, the cache and the camera.
+struct Live<'a> {
+    renderer: GpuRenderer,
+    model: &'a NerfModel,
+    gpu: GpuModel,
+    render: RenderOptions,
+    cache: RayCache,
+    rig: CameraRig,
+    /// The camera changed since the last rendered frame.
+    stale: bool,
+    /// Cursor position while the left button is down.
+    drag: Option<(f64, f64)>,
+    cursor: (f64, f64),
+    clock: MonotonicClock,
+    render_ms: Vec<f64>,
+    pixels: [u64; 3],
+    last: Option<selvedge_core::camera::Camera>,
+}
+
+impl Live<'_> {
+    /// Renders the rig's camera through the cache into `target` when it changed.
+    fn render(&mut self, ctx: &GpuContext, target: &FrameTarget) -> Result<Option<FrameCounts>, GpuError> {
+        if !self.stale {
+            return Ok(None);
+        }
+        let (w, h) = target.size();
+        let camera = self.rig.camera(w, h);
+        let t0 = self.clock.now();
+        let mut exec = GpuExecutor::new(ctx, &self.renderer, self.model, &self.gpu, target);
+        exec.opts = self.render;
+        let (_, counts) = self
+            .cache
+            .render_frame(&mut exec, &camera, &SceneChange::Unchanged)
+            .map_err(|e| GpuError::Operation(format!("rendering a frame: {e}")))?;
+        ctx.wait()?;
+        self.render_ms.push(self.clock.now().seconds_since(t0) * 1e3);
+        self.pixels[0] += counts.reused as u64;
+        self.pixels[1] += counts.repaired as u64;
+        self.pixels[2] += (counts.remarched + counts.repair_fallbacks) as u64;
+        self.stale = false;
+        self.last = Some(camera);
+        Ok(Some(counts))
+    }
+
+    fn orbit(&mut self, yaw: f32, pitch: f32) {
+        self.rig.orbit(yaw, pitch);
+        self.stale = true;
+    }
+
+    fn pinch(&mut self, factor: f32) {
+        self.rig.pinch(factor);
+        self.stale = true;
+    }
+}
+
 struct App<'a> {
     ctx: &'a GpuContext,
     target: &'a FrameTarget,
     opts: &'a WindowOptions,
+    live: Live<'a>,
     surface: Option<Surface>,
     presented: u32,
     report: Option<WindowReport>,
@@ -212,6 +307,20 @@ impl App<'_> {
 
     fn redraw(&mut self, event_loop: &ActiveEventLoop) -> Result<(), GpuError> {
         let ctx = self.ctx;
+        if self.surface.is_none() {
+            return Ok(());
+        }
+        if let Some(c) = self.live.render(ctx, self.target)? {
+            if let (Some(s), Some(ms)) = (self.surface.as_ref(), self.live.render_ms.last()) {
+                s.window.set_title(&format!(
+                    "{} — {ms:.0} ms ({} reused, {} repaired, {} re-marched)",
+                    self.opts.title,
+                    c.reused,
+                    c.repaired,
+                    c.remarched + c.repair_fallbacks
+                ));
+            }
+        }
         let Some(s) = self.surface.as_mut() else { return Ok(()) };
         let frame = match s.surface.get_current_texture() {
             wgpu::CurrentSurfaceTexture::Success(f) | wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
@@ -318,14 +427,96 @@ impl App<'_> {
             saved = Some((path, false));
         }
         if last {
-            self.report = Some(WindowReport { frames: self.presented, format, screenshot: saved });
+            self.report = Some(self.summary(format, saved));
             event_loop.exit();
-        } else {
+            return Ok(());
+        }
+        let motion = self.opts.motion;
+        if motion.moves() {
+            self.live.orbit(motion.orbit_deg.to_radians(), 0.0);
+            self.live.pinch(motion.zoom);
+        }
+        // Keep presenting while the view moves or a frame count is to be reached;
+        // otherwise wait for input.
+        if self.live.stale || self.opts.frames.is_some() {
             s.window.request_redraw();
         }
         Ok(())
     }
+
+    fn summary(&self, format: String, screenshot: Option<(PathBuf, bool)>) -> WindowReport {
+        let ms = &self.live.render_ms;
+        let n = ms.len().max(1) as f64;
+        let mean = ms.iter().sum::<f64>() / n;
+        let std = (ms.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+        WindowReport {
+            frames: self.presented,
+            format,
+            screenshot,
+            rendered: ms.len() as u32,
+            render_ms: (mean, std),
+            pixels: self.live.pixels,
+            last_camera: self.live.last.map(|c| (c.c2w, [c.fx, c.fy, c.cx, c.cy])),
+        }
+    }
+
+    /// Camera input: drag to orbit, wheel / pinch / +− to zoom, arrows, R to reset.
+    fn input(&mut self, event: &WindowEvent) {
+        let live = &mut self.live;
+        match event {
+            WindowEvent::MouseInput { state, button: MouseButton::Left, .. } => {
+                live.drag = (*state == ElementState::Pressed).then_some(live.cursor);
+            }
+            WindowEvent::CursorMoved { position, .. } => {
+                live.cursor = (position.x, position.y);
+                if let Some((x0, y0)) = live.drag {
+                    let (dx, dy) = (position.x - x0, position.y - y0);
+                    live.drag = Some(live.cursor);
+                    live.orbit(-(dx as f32) * DRAG_RADIANS_PER_PX, -(dy as f32) * DRAG_RADIANS_PER_PX);
+                }
+            }
+            WindowEvent::MouseWheel { delta, .. } => {
+                let lines = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => *y,
+                    MouseScrollDelta::PixelDelta(p) => p.y as f32 / 40.0,
+                };
+                live.pinch(ZOOM_PER_STEP.powf(lines));
+            }
+            WindowEvent::PinchGesture { delta, .. } => live.pinch(1.0 + *delta as f32),
+            WindowEvent::KeyboardInput {
+                event: KeyEvent { logical_key, state: ElementState::Pressed, .. }, ..
+            } => {
+                let step = KEY_ORBIT_DEG.to_radians();
+                match logical_key {
+                    Key::Named(NamedKey::ArrowLeft) => live.orbit(step, 0.0),
+                    Key::Named(NamedKey::ArrowRight) => live.orbit(-step, 0.0),
+                    Key::Named(NamedKey::ArrowUp) => live.orbit(0.0, step),
+                    Key::Named(NamedKey::ArrowDown) => live.orbit(0.0, -step),
+                    Key::Character(c) if c == "+" || c == "=" => live.pinch(ZOOM_PER_STEP),
+                    Key::Character(c) if c == "-" => live.pinch(1.0 / ZOOM_PER_STEP),
+                    Key::Character(c) if c.eq_ignore_ascii_case("r") => {
+                        live.rig.reset();
+                        live.stale = true;
+                    }
+                    _ => {}
+                }
+            }
+            _ => {}
+        }
+        if live.stale {
+            if let Some(s) = &self.surface {
+                s.window.request_redraw();
+            }
+        }
+    }
 }
+
+/// Orbit per pixel of drag, radians.
+const DRAG_RADIANS_PER_PX: f32 = 0.005;
+/// Orbit per arrow-key press, degrees.
+const KEY_ORBIT_DEG: f32 = 2.0;
+/// Zoom per wheel line or +/− press.
+const ZOOM_PER_STEP: f32 = 1.1;
 
 impl ApplicationHandler for App<'_> {
     fn resumed(&mut self, event_loop: &ActiveEventLoop) {
@@ -360,13 +551,14 @@ impl ApplicationHandler for App<'_> {
                     self.fail(event_loop, e);
                 }
             }
-            _ => {}
+            other => self.input(&other),
         }
     }
 }
 
-/// Renders `camera`'s view of `model` on the GPU and shows it in a window until it is
-/// closed (or for `opts.frames` frames). Needs a display (X11: `DISPLAY`).
+/// Shows `camera`'s view of `model`, rendered on the GPU, in a window until it is closed
+/// (or for `opts.frames` frames), the camera live (see the module docs). Needs a display
+/// (X11: `DISPLAY`).
 pub fn show(
     ctx: &GpuContext,
     model: &NerfModel,
@@ -377,16 +569,33 @@ pub fn show(
     let renderer = GpuRenderer::new(ctx)?;
     let gpu = GpuModel::upload(ctx, model)?;
     let target = renderer.target(ctx, camera.width, camera.height)?;
-    renderer.draw(ctx, model, &gpu, &target, camera, render)?;
-    ctx.wait()?;
+    let rig = CameraRig::about(*camera, model.aabb.center());
+    let live = Live {
+        renderer,
+        model,
+        gpu,
+        render: *render,
+        cache: RayCache::new(camera.width, camera.height),
+        rig,
+        stale: true,
+        drag: None,
+        cursor: (0.0, 0.0),
+        clock: MonotonicClock::new(),
+        render_ms: Vec::new(),
+        pixels: [0; 3],
+        last: None,
+    };
     let event_loop = EventLoop::new().map_err(|e| {
         GpuError::Operation(format!("no display for the window ({e}); run under X11 (DISPLAY set), e.g. xvfb-run"))
     })?;
     event_loop.set_control_flow(ControlFlow::Wait);
-    let mut app = App { ctx, target: &target, opts, surface: None, presented: 0, report: None, error: None };
+    let mut app = App { ctx, target: &target, opts, live, surface: None, presented: 0, report: None, error: None };
     event_loop.run_app(&mut app).map_err(|e| GpuError::Operation(format!("window event loop: {e}")))?;
     if let Some(e) = app.error {
         return Err(e);
     }
-    Ok(app.report.unwrap_or(WindowReport { frames: app.presented, format: String::new(), screenshot: None }))
+    match app.report.take() {
+        Some(r) => Ok(r),
+        None => Ok(app.summary(String::new(), None)),
+    }
 }

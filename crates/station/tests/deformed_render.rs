@@ -179,6 +179,46 @@ fn pressed_tapestry_matches_its_ground_truth() {
     let p = selvedge_core::metrics::psnr(&composite(&shot), &composite(&on_gpu.join(&name))).expect("same size");
     eprintln!("window screenshot vs headless GPU render: {p:.1} dB");
     assert!(p >= 40.0, "window screenshot vs headless render: {p:.2} dB");
+    // A scripted orbit in the window: each frame re-rendered through the ray cache; the last
+    // presented frame against a headless GPU render of the camera it reports.
+    let moved = dir.path().join("orbit.png");
+    let xvfb = std::process::Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 320x240x24", env!("CARGO_BIN_EXE_selvedge"), "view", "--model", s(&model)])
+        .args(["--data", s(&scene), "--split", "deformed_test", "--view", "0", "--size", "96", "--frames", "4"])
+        .args(["--orbit", "0.8", "--zoom", "1.01", "--screenshot", s(&moved), "--json"])
+        .output()
+        .expect("xvfb-run");
+    let out = String::from_utf8_lossy(&xvfb.stdout);
+    assert!(xvfb.status.success(), "view --orbit under Xvfb failed:\n{out}\n{}", String::from_utf8_lossy(&xvfb.stderr));
+    let report: serde_json::Value = serde_json::from_str(out.lines().last().expect("view JSON")).expect("JSON");
+    let r = &report["report"];
+    assert_eq!(r["rendered"], 4, "every moved frame is rendered: {report}");
+    assert!(r["pixels"][1].as_u64().is_some_and(|p| p > 500), "moved frames repair pixels: {report}");
+    let cam = &r["last_camera"];
+    let num = |v: &serde_json::Value| v.as_f64().expect("number") as f32;
+    let rows: Vec<[f32; 4]> = (0..3).map(|i| std::array::from_fn(|k| num(&cam[0][i][k]))).collect();
+    let k: [f32; 4] = std::array::from_fn(|i| num(&cam[1][i]));
+    let last = selvedge_core::camera::Camera {
+        c2w: [rows[0], rows[1], rows[2]],
+        fx: k[0],
+        fy: k[1],
+        cx: k[2],
+        cy: k[3],
+        width: 96,
+        height: 96,
+    };
+    let m = selvedge_core::checkpoint::load(&model).expect("model");
+    let ctx = selvedge_display::gpu::GpuContext::new().expect("adapter");
+    let renderer = selvedge_display::gpu::GpuRenderer::new(&ctx).expect("pipeline");
+    let gpu = selvedge_display::gpu::GpuModel::upload(&ctx, &m).expect("upload");
+    let opts = selvedge_core::render::RenderOptions::default();
+    let headless = renderer.render(&ctx, &m, &gpu, &last, &opts).expect("render");
+    let reference: Vec<f32> =
+        headless.rgba.chunks_exact(4).flat_map(|p| [0, 1, 2].map(|c| p[c] * p[3] + (1.0 - p[3]))).collect();
+    let p = selvedge_core::metrics::psnr(&composite(&moved), &reference).expect("same size");
+    let p_first = selvedge_core::metrics::psnr(&composite(&shot), &reference).expect("same size");
+    eprintln!("orbited window frame vs headless render of its camera: {p:.1} dB (unmoved frame: {p_first:.1} dB)");
+    assert!(p >= 40.0 && p > p_first + 3.0, "orbited frame {p:.1} dB, unmoved {p_first:.1} dB");
     let (p_def, ssim_def) = eval(&scene, "deformed_test", &deformed);
     let (p_still, _) = eval(&scene, "deformed_test", &still);
     // Measured 29.4–29.9 dB per view (the model itself: ≈ 29.6 dB on the rest test views).

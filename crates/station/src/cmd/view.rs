@@ -1,5 +1,7 @@
-//! `selvedge view`: the station window — one view of a trained model rendered on the GPU
-//! and shown in a winit window (512×512 by default, resizable, `--fullscreen`). With
+//! `selvedge view`: the station window — a trained model rendered on the GPU through the
+//! ray cache and shown in a winit window (512×512 by default, resizable, `--fullscreen`),
+//! starting at a dataset camera; drag or the arrow keys orbit, the wheel or +/− zoom, R
+//! resets. `--orbit` / `--zoom` move the camera by themselves every frame. With
 //! `--frames N` it closes after N frames, saving the last one with `--screenshot`.
 
 use std::path::PathBuf;
@@ -10,7 +12,7 @@ use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::render::RenderOptions;
 use selvedge_display::gpu::GpuContext;
-use selvedge_display::window::{show, WindowOptions};
+use selvedge_display::window::{show, Motion, WindowOptions};
 
 use crate::output::{parse_background, print_json};
 
@@ -41,6 +43,12 @@ pub struct ViewArgs {
     /// Save the last presented frame as a PNG (with --frames).
     #[arg(long)]
     screenshot: Option<PathBuf>,
+    /// Orbit the camera by this many degrees per frame (a scripted visit).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    orbit: f32,
+    /// Zoom by this factor per frame (1: none).
+    #[arg(long, default_value_t = 1.0)]
+    zoom: f32,
     /// Background: white, black or r,g,b.
     #[arg(long, default_value = "white")]
     background: String,
@@ -57,6 +65,12 @@ pub fn run(a: ViewArgs) -> Result<()> {
     if a.screenshot.is_some() && a.frames.is_none() {
         bail!("--screenshot needs --frames N (the frame to save is the last one)");
     }
+    if !(a.orbit.is_finite() && a.orbit.abs() <= 90.0) {
+        bail!("--orbit {}: degrees per frame, within ±90", a.orbit);
+    }
+    if !(a.zoom.is_finite() && (0.5..=2.0).contains(&a.zoom)) {
+        bail!("--zoom {}: a factor per frame within 0.5..=2", a.zoom);
+    }
     let model = checkpoint::load(&a.model)?;
     let cams = Dataset::load_cameras_only(&a.data, &a.split)
         .with_context(|| format!("loading cameras of split {:?} of {}", a.split, a.data.display()))?;
@@ -72,12 +86,24 @@ pub fn run(a: ViewArgs) -> Result<()> {
         screenshot: a.screenshot.clone(),
         background: parse_background(&a.background)?,
         title: format!("Selvedge — {}", frame.name),
+        motion: Motion { orbit_deg: a.orbit, zoom: a.zoom },
     };
     let report = show(&ctx, &model, &camera, &RenderOptions::default(), &opts)?;
     if a.json {
         print_json(&serde_json::json!({"adapter": ctx.adapter(), "view": frame.name, "report": report}))?;
     } else {
-        eprintln!("presented {} frames on {} ({})", report.frames, ctx.adapter().name, report.format);
+        eprintln!(
+            "presented {} frames on {} ({}); rendered {} at {:.1} ± {:.1} ms (pixels reused {}, repaired {}, re-marched {})",
+            report.frames,
+            ctx.adapter().name,
+            report.format,
+            report.rendered,
+            report.render_ms.0,
+            report.render_ms.1,
+            report.pixels[0],
+            report.pixels[1],
+            report.pixels[2]
+        );
     }
     Ok(())
 }
