@@ -80,7 +80,15 @@ fn orbit(cam: &Camera, deg: f32) -> Camera {
 /// Who marches: the CPU reference, or the wgpu renderer with its buffers.
 enum Backend {
     Cpu,
-    Gpu { ctx: Box<GpuContext>, renderer: GpuRenderer, gpu: GpuModel, target: FrameTarget },
+    Gpu(Box<GpuParts>),
+}
+
+/// The device, pipelines, model and image buffers of the GPU backend.
+struct GpuParts {
+    ctx: GpuContext,
+    renderer: GpuRenderer,
+    gpu: GpuModel,
+    target: FrameTarget,
 }
 
 impl Backend {
@@ -90,16 +98,16 @@ impl Backend {
                 let threads = std::thread::available_parallelism().map_or(1, |v| v.get());
                 format!("CPU reference renderer ({threads} threads)")
             }
-            Backend::Gpu { ctx, .. } => format!("wgpu: {}", ctx.adapter().name),
+            Backend::Gpu(g) => format!("wgpu: {}", g.ctx.adapter().name),
         }
     }
 
     /// The deformation on the device (GPU only; uploaded or rewritten in place).
     fn upload(&self, sampler: &DeformedSampler<'_>, slot: &mut Option<GpuDeformation>) {
-        if let Backend::Gpu { ctx, .. } = self {
+        if let Backend::Gpu(g) = self {
             let r = match slot {
-                Some(d) => d.update(ctx, sampler),
-                None => GpuDeformation::upload(ctx, sampler).map(|d| *slot = Some(d)),
+                Some(d) => d.update(&g.ctx, sampler),
+                None => GpuDeformation::upload(&g.ctx, sampler).map(|d| *slot = Some(d)),
             };
             r.unwrap_or_else(|e| fail(e.to_string()));
         }
@@ -117,9 +125,9 @@ impl Backend {
         match (self, sampler) {
             (Backend::Cpu, None) => model.render_view(cam, opts),
             (Backend::Cpu, Some(s)) => model.render_deformed(cam, s, opts).view,
-            (Backend::Gpu { ctx, renderer, gpu, .. }, _) => match deformation {
-                Some(d) => renderer.render_deformed(ctx, model, gpu, d, cam, opts),
-                None => renderer.render(ctx, model, gpu, cam, opts),
+            (Backend::Gpu(g), _) => match deformation {
+                Some(d) => g.renderer.render_deformed(&g.ctx, model, &g.gpu, d, cam, opts),
+                None => g.renderer.render(&g.ctx, model, &g.gpu, cam, opts),
             }
             .unwrap_or_else(|e| fail(e.to_string())),
         }
@@ -141,8 +149,8 @@ impl Backend {
             Backend::Cpu => cache
                 .render_frame(&mut CpuExecutor::new(model, sampler, opts), cam, change)
                 .unwrap_or_else(|e| fail(e.to_string())),
-            Backend::Gpu { ctx, renderer, gpu, target } => {
-                let mut x = GpuExecutor::new(ctx, renderer, model, gpu, target);
+            Backend::Gpu(g) => {
+                let mut x = GpuExecutor::new(&g.ctx, &g.renderer, model, &g.gpu, &g.target);
                 x.deformation = deformation;
                 x.opts = opts;
                 cache.render_frame(&mut x, cam, change).unwrap_or_else(|e| fail(e.to_string()))
@@ -217,13 +225,13 @@ fn main() {
     let n = (size * size) as usize;
     let ms = |t0| clock.now().seconds_since(t0) * 1e3;
     let backend = if args.iter().any(|a| a == "--gpu") {
-        let ctx = Box::new(GpuContext::new().unwrap_or_else(|e| fail(e.to_string())));
+        let ctx = GpuContext::new().unwrap_or_else(|e| fail(e.to_string()));
         let renderer = GpuRenderer::new(&ctx).unwrap_or_else(|e| fail(e.to_string()));
         let gpu = GpuModel::upload(&ctx, &model).unwrap_or_else(|e| fail(e.to_string()));
         let target = renderer.target(&ctx, size, size).unwrap_or_else(|e| fail(e.to_string()));
         // One frame first: the driver compiles the pipelines on first use.
         let _ = renderer.render(&ctx, &model, &gpu, &cam0.resized(16, 16), &opts);
-        Backend::Gpu { ctx, renderer, gpu, target }
+        Backend::Gpu(Box::new(GpuParts { ctx, renderer, gpu, target }))
     } else {
         Backend::Cpu
     };

@@ -29,32 +29,23 @@
 //! both and its speed-up is measured against the same executor's full frame
 //! (`examples/ray_cache_bench.rs`).
 
-use std::convert::Infallible;
+mod change;
+mod executor;
+mod signature;
 
-use glam::{DVec3, Mat3, Vec3};
+pub use change::{SceneChange, DIRTY_PAD_M};
+pub use executor::{CpuExecutor, RayExecutor};
+pub use signature::{SIGNATURE_LEVELS, SIGNATURE_MAX_FEATURES};
+
+use change::hits_any;
+use signature::{cosine, signature, signature_len, SIGNATURE_MAX};
+
+use glam::{Mat3, Vec3};
 use rayon::prelude::*;
-use selvedge_core::camera::{Aabb, Camera, Ray};
-use selvedge_core::deform::{DeformedSampler, SheetDeformation};
-use selvedge_core::field::HashGrid;
+use selvedge_core::camera::{Aabb, Camera};
 use selvedge_core::model::NerfModel;
-use selvedge_core::render::{RayJob, RayRecord, RenderOptions, RenderedView};
-use selvedge_types::MaterialRegion;
+use selvedge_core::render::{RayJob, RayRecord, RenderedView};
 
-/// Hash-grid levels in a signature, coarsest first: the features interpolated from the
-/// entries a point's coarse encoding reads, which change only when the point moves by a
-/// good part of a coarse cell, so the cosine tells "the same place of the field" from
-/// "somewhere else" without reacting to sub-pixel motion. (In the trained tapestry,
-/// levels 0–3 have cells of 9–2.3 cm: the cosine stays above 0.99 for 99 % of surface
-/// points moved by 2 mm, about half a pixel footprint at 512², and falls below 0.98 for
-/// a tenth of them at 8 mm and for half of them at 3 cm.)
-pub const SIGNATURE_LEVELS: usize = 4;
-/// Features per level kept in a signature (a model with more keeps its first ones).
-pub const SIGNATURE_MAX_FEATURES: usize = 8;
-/// Longest signature.
-const SIGNATURE_MAX: usize = SIGNATURE_LEVELS * SIGNATURE_MAX_FEATURES;
-/// Padding of the dirty boxes [`SceneChange::deformation`] makes (metres): far above the
-/// f32 rounding of a sample point, far below a pixel footprint.
-pub const DIRTY_PAD_M: f64 = 1e-3;
 /// No entry / no job.
 const NONE: u32 = u32::MAX;
 
@@ -89,120 +80,6 @@ impl Default for RayCacheConfig {
             fixed_point_iterations: 2,
             border_guard: true,
         }
-    }
-}
-
-/// What changed in the scene since the cached frame.
-#[derive(Debug, Clone, PartialEq)]
-pub enum SceneChange {
-    /// Nothing: only the camera may have moved.
-    Unchanged,
-    /// The scene changed only inside these world boxes (every ray through one is
-    /// re-marched); an empty list is [`SceneChange::Unchanged`].
-    Dirty(Vec<Aabb>),
-    /// Anything may have changed (a new model, a scene reload): re-march every pixel.
-    Everything,
-}
-
-impl SceneChange {
-    /// The change of a deformation step from `previous` to `current` (two deformations
-    /// of the same rest sheet; after a static frame, `previous` is the rest sheet deformed
-    /// by a zero field), given `DeformationState::dirty` (`None`: the whole sheet): the
-    /// world boxes of the changed region's band under both, the fabric's old and new
-    /// places ([`SheetDeformation::region_bounds`]), padded by [`DIRTY_PAD_M`].
-    pub fn deformation(
-        previous: &SheetDeformation<'_>,
-        current: &SheetDeformation<'_>,
-        dirty: Option<&MaterialRegion>,
-    ) -> SceneChange {
-        let whole = MaterialRegion {
-            s_min: f64::NEG_INFINITY,
-            s_max: f64::INFINITY,
-            t_min: f64::NEG_INFINITY,
-            t_max: f64::INFINITY,
-        };
-        let region = dirty.unwrap_or(&whole);
-        let boxes: Vec<Aabb> = [previous, current]
-            .iter()
-            .filter_map(|d| d.region_bounds(region, DIRTY_PAD_M))
-            .map(|(lo, hi)| to_box(lo, hi))
-            .collect();
-        if boxes.is_empty() {
-            SceneChange::Unchanged
-        } else {
-            SceneChange::Dirty(boxes)
-        }
-    }
-}
-
-/// An f64 box as an f32 one, rounded outwards.
-fn to_box(lo: DVec3, hi: DVec3) -> Aabb {
-    let down = |v: f64| {
-        let f = v as f32;
-        if f64::from(f) > v {
-            f.next_down()
-        } else {
-            f
-        }
-    };
-    let up = |v: f64| {
-        let f = v as f32;
-        if f64::from(f) < v {
-            f.next_up()
-        } else {
-            f
-        }
-    };
-    Aabb::new(Vec3::new(down(lo.x), down(lo.y), down(lo.z)), Vec3::new(up(hi.x), up(hi.y), up(hi.z)))
-}
-
-/// Marches ray jobs for the cache: the CPU reference ([`CpuExecutor`]) or a GPU renderer.
-pub trait RayExecutor {
-    /// Why a batch of jobs could not be marched.
-    type Error;
-    /// The model the jobs are marched through (the cache reads its step, scene box and
-    /// hash grid for the margins and signatures).
-    fn model(&self) -> &NerfModel;
-    /// One [`RayRecord`] per job, in order, exactly as
-    /// [`NerfModel::render_jobs`] defines them.
-    fn execute(&mut self, camera: &Camera, jobs: &[RayJob]) -> Result<Vec<RayRecord>, Self::Error>;
-}
-
-/// The CPU reference renderer as a [`RayExecutor`]: the static scene, or the scene
-/// deformed as `sampler` says.
-#[derive(Debug, Clone)]
-pub struct CpuExecutor<'a> {
-    /// The model.
-    pub model: &'a NerfModel,
-    /// The deformation (made by [`NerfModel::deformed_sampler`] from `model`), if any.
-    pub sampler: Option<&'a DeformedSampler<'a>>,
-    /// Renderer settings.
-    pub opts: RenderOptions,
-    /// Density evaluations so far.
-    pub density_samples: u64,
-    /// Colour evaluations so far (a [`RayRecord`] does not carry them).
-    pub colour_samples: u64,
-}
-
-impl<'a> CpuExecutor<'a> {
-    /// An executor of `model`, deformed by `sampler` when given.
-    pub fn new(model: &'a NerfModel, sampler: Option<&'a DeformedSampler<'a>>, opts: RenderOptions) -> Self {
-        CpuExecutor { model, sampler, opts, density_samples: 0, colour_samples: 0 }
-    }
-}
-
-impl RayExecutor for CpuExecutor<'_> {
-    type Error = Infallible;
-
-    fn model(&self) -> &NerfModel {
-        self.model
-    }
-
-    fn execute(&mut self, camera: &Camera, jobs: &[RayJob]) -> Result<Vec<RayRecord>, Infallible> {
-        let (records, ds, cs) = self.model.render_jobs(camera, jobs, self.sampler, &self.opts);
-        self.density_samples += ds;
-        self.colour_samples += cs;
-        Ok(records)
     }
 }
 
@@ -364,54 +241,6 @@ fn usable(c: &Camera) -> bool {
         && [c.fx, c.fy, c.cx, c.cy].iter().all(|v| v.is_finite())
         && c.fx != 0.0
         && c.fy != 0.0
-}
-
-/// Length of a signature of `grid` (at least 1, so the per-pixel stride is never 0; a
-/// grid without levels has the zero signature).
-fn signature_len(grid: &HashGrid) -> usize {
-    (grid.levels().len().min(SIGNATURE_LEVELS) * grid.features().min(SIGNATURE_MAX_FEATURES)).max(1)
-}
-
-/// The signature of unit-cube point `p`: the features of the coarsest
-/// [`SIGNATURE_LEVELS`] levels, interpolated from the 8 entries each level addresses.
-fn signature(grid: &HashGrid, p: [f32; 3], out: &mut [f32]) {
-    let f = grid.features();
-    let fk = f.min(SIGNATURE_MAX_FEATURES);
-    for (l, level) in grid.levels().iter().take(SIGNATURE_LEVELS).enumerate() {
-        let (idx, _, w) = level.cell(p);
-        let o = &mut out[l * fk..(l + 1) * fk];
-        o.fill(0.0);
-        for c in 0..8 {
-            let base = idx[c] as usize * f;
-            if let Some(e) = grid.params.get(base..base + fk) {
-                for k in 0..fk {
-                    o[k] += w[c] * e[k];
-                }
-            }
-        }
-    }
-}
-
-/// Cosine of two signatures (1 for two zero ones, 0 for one zero one).
-fn cosine(a: &[f32], b: &[f32]) -> f32 {
-    let (mut ab, mut aa, mut bb) = (0f64, 0f64, 0f64);
-    for (x, y) in a.iter().zip(b) {
-        let (x, y) = (f64::from(*x), f64::from(*y));
-        ab += x * y;
-        aa += x * x;
-        bb += y * y;
-    }
-    if aa < 1e-30 && bb < 1e-30 {
-        return 1.0;
-    }
-    if aa < 1e-30 || bb < 1e-30 {
-        return 0.0;
-    }
-    (ab / (aa * bb).sqrt()) as f32
-}
-
-fn hits_any(ray: &Ray, boxes: &[Aabb]) -> bool {
-    boxes.iter().any(|b| b.intersect(ray).is_some())
 }
 
 /// World → image of one camera: continuous pixel coordinates and the distance from
