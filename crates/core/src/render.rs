@@ -140,9 +140,11 @@ pub struct RayJob {
     pub pixel: u32,
     /// `None`: the whole ray, exactly as [`NerfModel::render_view`] marches it.
     /// `Some((a, b))`: only the lattice points with a ≤ t ≤ b, on the same lattice
-    /// t = (k + ½)·step (and under the same `max_samples` cap, counted from the ray's
-    /// start), so a repaired pixel evaluates exactly the points a full march takes inside
-    /// the range. A NaN bound leaves that side open; a ≥ b after that marches nothing.
+    /// t = (k + ½)·step, so a repaired pixel evaluates exactly the points a full march
+    /// takes inside the range (the `max_samples` cap counts from the ray's start here and
+    /// from the range's start on the GPU; it only binds for rays longer than the box's
+    /// diagonal). A NaN bound leaves that side open; a > b marches nothing, a = b at most
+    /// the one point at t = a.
     pub t_range: Option<(f32, f32)>,
 }
 

@@ -71,8 +71,8 @@ pub struct RenderParams {
     pub mlp: [u32; 4],
     /// Offsets in floats of the density and colour weights in the weight buffer.
     pub weight_offsets: [u32; 4],
-    /// First pass (1) or a later one (0), work budget per pass, work per field sample,
-    /// unused (see render.wgsl's header).
+    /// First pass (1) or a later one (0), walking work per pass, samples per pass, and
+    /// the number of ray jobs (0: one whole ray per pixel); see render.wgsl's header.
     pub pass_info: [u32; 4],
 }
 

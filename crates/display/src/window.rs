@@ -152,7 +152,9 @@ impl Live<'_> {
         self.pixels[0] += counts.reused as u64;
         self.pixels[1] += counts.repaired as u64;
         self.pixels[2] += (counts.remarched + counts.repair_fallbacks) as u64;
-        self.stale = false;
+        // Pixels a repair made are refined on the next still frame: keep rendering until
+        // the view has settled on the exact image.
+        self.stale = self.cache.approximate_pixels() > 0;
         self.last = Some(camera);
         Ok(Some(counts))
     }
@@ -467,6 +469,8 @@ impl App<'_> {
             WindowEvent::MouseInput { state, button: MouseButton::Left, .. } => {
                 live.drag = (*state == ElementState::Pressed).then_some(live.cursor);
             }
+            // A release the window never sees must not leave a drag going.
+            WindowEvent::Focused(false) | WindowEvent::CursorLeft { .. } => live.drag = None,
             WindowEvent::CursorMoved { position, .. } => {
                 live.cursor = (position.x, position.y);
                 if let Some((x0, y0)) = live.drag {

@@ -244,9 +244,10 @@ fn gpu_ray_jobs_match_the_cpu_records() {
             _ => RayJob::ranged(p, f32::NAN, full.depth[p as usize]),
         })
         .collect();
-    jobs.push(RayJob::ranged(5, 3.0, 2.0));
-    jobs.push(RayJob::full(n + 7));
-    jobs.truncate(n as usize);
+    jobs[5] = RayJob::ranged(5, 3.0, 2.0);
+    jobs[7] = RayJob::ranged(7, f32::NEG_INFINITY, f32::INFINITY);
+    let last = jobs.len() - 1;
+    jobs[last] = RayJob::full(n + 7);
     for (name, cpu_sampler, gpu_deform) in [("static", None, None), ("pressed", Some(&sampler), Some(&deformation))] {
         let (cpu, _, _) = m.render_jobs(cam, &jobs, cpu_sampler, &opts);
         let got = renderer

@@ -333,6 +333,34 @@ fn assert_mostly_repaired(name: &str, counts: &[FrameCounts], psnrs: &[f64], cac
     assert!(cached * 10 < full * 8, "{name}: the cache marched {cached} samples, full renders {full}");
 }
 
+/// Repaired pixels are approximate: once the camera stops they are re-marched, and the
+/// still view settles on the exact image.
+#[test]
+fn a_view_that_stops_moving_settles_on_the_exact_image() {
+    let m = model();
+    let opts = RenderOptions::default();
+    let mut cam = camera_at(eye0());
+    let mut exec = CpuExecutor::new(&m, None, opts);
+    let mut cache = RayCache::new(SIZE, SIZE);
+    frame(&mut cache, &mut exec, &cam, &SceneChange::Unchanged);
+    assert_eq!(cache.approximate_pixels(), 0, "a full frame is exact");
+    for _ in 0..2 {
+        cam = camera_at(orbit(cam.position(), 0.5));
+        frame(&mut cache, &mut exec, &cam, &SceneChange::Unchanged);
+    }
+    let pending = cache.approximate_pixels();
+    assert!(pending > 1000, "the orbit left {pending} repaired pixels");
+    let (still, c) = frame(&mut cache, &mut exec, &cam, &SceneChange::Unchanged);
+    assert_eq!(c.plan.refined, pending, "{c:?}");
+    assert_eq!(c.remarched, pending);
+    assert_eq!(cache.approximate_pixels(), 0);
+    let full = m.render_view(&cam, &opts);
+    assert_eq!(still.rgba, full.rgba, "the settled frame is the full render, bit for bit");
+    let (again, c) = frame(&mut cache, &mut exec, &cam, &SceneChange::Unchanged);
+    assert_eq!(c.reused, (SIZE * SIZE) as usize);
+    assert_eq!(again.rgba, full.rgba);
+}
+
 #[test]
 fn a_slow_orbit_is_mostly_repaired() {
     let (counts, psnrs, cached, full) = motion(
@@ -425,7 +453,7 @@ fn bad_cameras_regions_and_records_are_handled() {
     {
         let (v, c) = frame(&mut cache, &mut exec, &bad, &SceneChange::Unchanged);
         assert_eq!(c.remarched, n);
-        assert!(v.rgba.iter().all(|x| *x == 0.0 || x.is_finite()));
+        assert!(v.rgba.iter().chain(&v.depth).all(|x| *x == 0.0), "a bad camera sees nothing");
         assert!(!cache.is_valid());
         let (v, c) = frame(&mut cache, &mut exec, &cam, &SceneChange::Unchanged);
         assert_eq!(c.remarched, n, "after a bad camera everything is marched again");

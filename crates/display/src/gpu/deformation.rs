@@ -70,6 +70,16 @@ fn contents(sampler: &DeformedSampler<'_>) -> Result<Contents, GpuError> {
             }
         }
     }
+    // The shader maps world → sheet frame by Qᵀ: the axes must be orthonormal (scene files
+    // are checked on load; a sheet built in code may not be).
+    let (s_axis, t_axis) = (sheet.s_axis, sheet.t_axis);
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let off = [dot(s_axis, s_axis) - 1.0, dot(t_axis, t_axis) - 1.0, dot(s_axis, t_axis)];
+    if off.iter().any(|v| v.is_nan() || v.abs() > 1e-6) {
+        return Err(GpuError::Model(format!(
+            "sheet.s_axis {s_axis:?} and sheet.t_axis {t_axis:?} must be orthonormal for the GPU renderer"
+        )));
+    }
     let axis = |v: [f64; 3]| [v[0] as f32, v[1] as f32, v[2] as f32, 0.0];
     let size = rest.size();
     let params = DeformParams {

@@ -255,8 +255,9 @@ impl GpuRenderer {
         if jobs.len() > n {
             return Err(GpuError::Operation(format!("{} ray jobs for a {n}-pixel target", jobs.len())));
         }
-        // Open (NaN) range ends become ±∞ here: WGSL's NaN comparisons are not portable.
-        let open = |v: f32, end: f32| if v.is_nan() { end } else { v };
+        // Open (NaN) and infinite range ends become ±3e38 here: WGSL guarantees neither
+        // NaN comparisons nor infinities.
+        let open = |v: f32, end: f32| if v.is_nan() { end } else { v.clamp(-3.0e38, 3.0e38) };
         let words: Vec<[u32; 4]> = jobs
             .iter()
             .map(|j| match j.t_range {
@@ -290,12 +291,15 @@ impl GpuRenderer {
                     [0.0; 3]
                 };
                 let samples = r[7].to_bits();
+                // As on the CPU: the canonical point of the largest weight, if some sample
+                // had weight; the world key point otherwise.
+                let weighted = r[11] > 0.0;
                 RayRecord {
                     rgba: [r[0], r[1], r[2], r[3]],
                     depth,
                     interval: [r[5], r[6]],
                     key_world,
-                    key_canonical: if samples > 0 { [r[8], r[9], r[10]] } else { key_world },
+                    key_canonical: if weighted { [r[8], r[9], r[10]] } else { key_world },
                     samples,
                 }
             })

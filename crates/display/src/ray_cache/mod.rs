@@ -4,9 +4,12 @@
 //! the next frame marches only what changed.
 //!
 //! Per pixel and frame the cache decides ([`RayCache::plan`]):
-//! - **reuse**: the camera did not move and the pixel's ray misses every box the scene
-//!   changed in ([`SceneChange`]); the cached pixel is the one a full march gives, bit for
-//!   bit, because every sample along that ray maps as before;
+//! - **reuse**: the camera did not move, the pixel's ray misses every box the scene
+//!   changed in ([`SceneChange`]) and its entry came from a whole-ray march; the cached
+//!   pixel is the one a full march gives, bit for bit, because every sample along that ray
+//!   maps as before. An entry a repair made is approximate: on the first still frame it is
+//!   re-marched in full (*refined*), so a view that stops moving settles on the exact
+//!   image ([`RayCache::approximate_pixels`] says how many are left);
 //! - **repair**: the camera moved. The last frame's surface points are projected into the
 //!   new view (a forward splat with a z-test, so the nearest surface wins a pixel); a
 //!   pixel no splat landed on takes the inverse warp's fixed point instead (the cached
@@ -115,6 +118,8 @@ pub struct PlanCounts {
     pub signature_rejects: usize,
     /// ... of which because they lie at the image border under motion.
     pub border: usize,
+    /// ... of which because the camera stopped and their entry came from a repair.
+    pub refined: usize,
     /// Repairs whose range was extended to a nearer cached surface beside them.
     pub occlusion_extended: usize,
 }
@@ -186,6 +191,9 @@ impl FramePlan {
             if let Some(job) = self.jobs.get_mut(k) {
                 self.fallback[k] = true;
                 job.t_range = None;
+                if let Some(m) = self.modes.get_mut(job.pixel as usize) {
+                    *m = PixelMode::Remarched;
+                }
                 out.push(*job);
             }
         }
@@ -229,6 +237,8 @@ pub struct RayCache {
     /// The camera of the cached frame; `None` while nothing usable is cached.
     camera: Option<Camera>,
     entries: Vec<RayRecord>,
+    /// Whether each entry came from a whole-ray march (a repair's is approximate).
+    exact: Vec<bool>,
     /// `sig_len` floats per pixel.
     signatures: Vec<f32>,
     sig_len: usize,
@@ -308,6 +318,7 @@ enum Why {
     Miss,
     Signature,
     Border,
+    Refine,
 }
 
 impl RayCache {
@@ -325,6 +336,7 @@ impl RayCache {
             config,
             camera: None,
             entries: vec![RayRecord::default(); n],
+            exact: vec![false; n],
             signatures: Vec::new(),
             sig_len: 0,
             generation: 0,
@@ -345,6 +357,15 @@ impl RayCache {
     /// Whether a frame is cached.
     pub fn is_valid(&self) -> bool {
         self.camera.is_some()
+    }
+
+    /// Cached pixels that came from a repair, not a whole-ray march: the next still frame
+    /// re-marches them (0 once a still view has settled on the exact image).
+    pub fn approximate_pixels(&self) -> usize {
+        if self.camera.is_none() {
+            return 0;
+        }
+        self.exact.iter().filter(|e| !**e).count()
     }
 
     /// The cached record of pixel `p` (row-major), while a frame is cached.
@@ -406,6 +427,7 @@ impl RayCache {
                         Why::Miss => c.miss_rejects += 1,
                         Why::Signature => c.signature_rejects += 1,
                         Why::Border => c.border += 1,
+                        Why::Refine => c.refined += 1,
                     }
                     (RayJob::full(p as u32), NONE, PixelMode::Remarched)
                 }
@@ -424,8 +446,16 @@ impl RayCache {
     /// camera projects into the hull of its corners), so only those rays are tested.
     fn decide_still(&self, camera: &Camera, boxes: &[Aabb]) -> Vec<Decision> {
         let n = camera.width as usize * camera.height as usize;
+        let exact = &self.exact;
+        let settled = |p: usize| {
+            if exact.get(p).copied().unwrap_or(false) {
+                Decision::Reuse
+            } else {
+                Decision::Full(Why::Refine)
+            }
+        };
         if boxes.is_empty() {
-            return vec![Decision::Reuse; n];
+            return (0..n).map(settled).collect();
         }
         let w = camera.width as usize;
         let everywhere = [f32::NEG_INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::INFINITY];
@@ -441,7 +471,7 @@ impl RayCache {
                 if near && hits_any(&camera.pixel_ray((p % w) as u32, (p / w) as u32), boxes) {
                     Decision::Full(Why::Dirty)
                 } else {
-                    Decision::Reuse
+                    settled(p)
                 }
             })
             .collect()
@@ -619,6 +649,7 @@ impl RayCache {
             self.height = cam.height;
             self.sig_len = sl;
             self.entries = vec![RayRecord::default(); n];
+            self.exact = vec![false; n];
             self.signatures = vec![0.0; n * sl];
         }
         // One pass over the pixels: a reused pixel is read from its entry, a marched one
@@ -626,17 +657,20 @@ impl RayCache {
         let mut rgba = vec![0f32; 4 * n];
         let mut depth = vec![0f32; n];
         let job_of = &plan.job_of_pixel;
+        let jobs = &plan.jobs;
         self.entries
             .par_iter_mut()
+            .zip(self.exact.par_iter_mut())
             .zip(self.signatures.par_chunks_mut(sl))
             .zip(rgba.par_chunks_mut(4))
             .zip(depth.par_iter_mut())
             .enumerate()
-            .for_each(|(p, (((entry, sig), px), d))| {
+            .for_each(|(p, ((((entry, exact), sig), px), d))| {
                 let job = job_of[p];
                 if job != NONE {
                     let r = &records[job as usize];
                     *entry = *r;
+                    *exact = jobs[job as usize].t_range.is_none();
                     sig.fill(0.0);
                     if r.is_hit() {
                         signature(grid, model.cube.to_unit(Vec3::from_array(r.key_canonical)), sig);
