@@ -26,9 +26,10 @@ use winit::keyboard::{Key, NamedKey};
 use winit::window::{Fullscreen, Window, WindowId};
 
 use crate::camera_rig::CameraRig;
-use crate::gpu::{read_bytes, FrameTarget, GpuContext, GpuError, GpuExecutor, GpuModel, GpuRenderer};
+use crate::gpu::{read_bytes, FrameTarget, GpuContext, GpuDeformation, GpuError, GpuExecutor, GpuModel, GpuRenderer};
 use crate::ray_cache::{FrameCounts, RayCache, SceneChange};
 use crate::shader_types::{validate_wgsl, BlitParams, BLIT_WGSL, BLIT_WGSL_PATH};
+use selvedge_core::deform::DeformedSampler;
 
 /// How the window is shown.
 #[derive(Debug, Clone, PartialEq)]
@@ -118,6 +119,8 @@ struct Live<'a> {
     renderer: GpuRenderer,
     model: &'a NerfModel,
     gpu: GpuModel,
+    /// The fabric's deformation, if one is shown.
+    deformation: Option<GpuDeformation>,
     render: RenderOptions,
     cache: RayCache,
     rig: CameraRig,
@@ -143,6 +146,7 @@ impl Live<'_> {
         let t0 = self.clock.now();
         let mut exec = GpuExecutor::new(ctx, &self.renderer, self.model, &self.gpu, target);
         exec.opts = self.render;
+        exec.deformation = self.deformation.as_ref();
         let (_, counts) = self
             .cache
             .render_frame(&mut exec, &camera, &SceneChange::Unchanged)
@@ -561,7 +565,8 @@ impl ApplicationHandler for App<'_> {
 }
 
 /// Shows `camera`'s view of `model`, rendered on the GPU, in a window until it is closed
-/// (or for `opts.frames` frames), the camera live (see the module docs). Needs a display
+/// (or for `opts.frames` frames), the camera live (see the module docs); deformed as
+/// `deformed` says (a `DeformedSampler` of the same model) when given. Needs a display
 /// (X11: `DISPLAY`).
 pub fn show(
     ctx: &GpuContext,
@@ -569,15 +574,18 @@ pub fn show(
     camera: &Camera,
     render: &RenderOptions,
     opts: &WindowOptions,
+    deformed: Option<&DeformedSampler<'_>>,
 ) -> Result<WindowReport, GpuError> {
     let renderer = GpuRenderer::new(ctx)?;
     let gpu = GpuModel::upload(ctx, model)?;
+    let deformation = deformed.map(|s| GpuDeformation::upload(ctx, s)).transpose()?;
     let target = renderer.target(ctx, camera.width, camera.height)?;
     let rig = CameraRig::about(*camera, model.aabb.center());
     let live = Live {
         renderer,
         model,
         gpu,
+        deformation,
         render: *render,
         cache: RayCache::new(camera.width, camera.height),
         rig,

@@ -179,6 +179,28 @@ fn pressed_tapestry_matches_its_ground_truth() {
     let p = selvedge_core::metrics::psnr(&composite(&shot), &composite(&on_gpu.join(&name))).expect("same size");
     eprintln!("window screenshot vs headless GPU render: {p:.1} dB");
     assert!(p >= 40.0, "window screenshot vs headless render: {p:.2} dB");
+    // The pressed fabric in the window: its frame against the headless pressed GPU render.
+    let pressed_shot = dir.path().join("window_pressed.png");
+    let xvfb = std::process::Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 320x240x24", env!("CARGO_BIN_EXE_selvedge"), "view", "--model", s(&model)])
+        .args(["--data", s(&scene), "--split", "deformed_test", "--view", "0", "--size", "96", "--frames", "2"])
+        .args(["--displacement", s(&field), "--screenshot", s(&pressed_shot), "--json"])
+        .output()
+        .expect("xvfb-run");
+    let out = String::from_utf8_lossy(&xvfb.stdout);
+    assert!(xvfb.status.success(), "view --displacement failed:\n{out}\n{}", String::from_utf8_lossy(&xvfb.stderr));
+    let report: serde_json::Value = serde_json::from_str(out.lines().last().expect("view JSON")).expect("JSON");
+    let name = format!("{}.png", report["view"].as_str().expect("view name"));
+    let pressed_png = composite(&pressed_shot);
+    let p_pressed = selvedge_core::metrics::psnr(&pressed_png, &composite(&deformed_gpu.join(&name))).expect("size");
+    let p_still = selvedge_core::metrics::psnr(&pressed_png, &composite(&on_gpu.join(&name))).expect("size");
+    eprintln!(
+        "pressed window frame vs headless pressed render: {p_pressed:.1} dB (vs the unpressed one: {p_still:.1} dB)"
+    );
+    assert!(
+        p_pressed >= 40.0 && p_pressed > p_still + 3.0,
+        "pressed window {p_pressed:.1} dB, unpressed {p_still:.1} dB"
+    );
     // A scripted orbit in the window: each frame re-rendered through the ray cache; the last
     // presented frame against a headless GPU render of the camera it reports.
     let moved = dir.path().join("orbit.png");

@@ -80,8 +80,11 @@ pub struct RenderSummary {
 
 /// Reads DATA/scene.toml with its rest offset and the displacement field; errors name the
 /// file at fault.
-fn load_deformation(a: &RenderArgs, field_path: &std::path::Path) -> Result<(RestSheet, DisplacementField)> {
-    let scene_path = a.data.join("scene.toml");
+pub(crate) fn load_deformation(
+    data: &std::path::Path,
+    field_path: &std::path::Path,
+) -> Result<(RestSheet, DisplacementField)> {
+    let scene_path = data.join("scene.toml");
     if !scene_path.is_file() {
         bail!(
             "{}: not found; --displacement needs the scene description (sheet geometry) beside the dataset",
@@ -102,7 +105,7 @@ fn load_deformation(a: &RenderArgs, field_path: &std::path::Path) -> Result<(Res
 pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     let model = checkpoint::load(&a.model)?;
     let deformation = match &a.displacement {
-        Some(p) => Some((p.clone(), load_deformation(&a, p)?)),
+        Some(p) => Some((p.clone(), load_deformation(&a.data, p)?)),
         None => None,
     };
     let cams = Dataset::load_cameras_only(&a.data, &a.split)

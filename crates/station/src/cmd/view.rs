@@ -1,7 +1,8 @@
 //! `selvedge view`: the station window — a trained model rendered on the GPU through the
 //! ray cache and shown in a winit window (512×512 by default, resizable, `--fullscreen`),
 //! starting at a dataset camera; drag or the arrow keys orbit, the wheel or +/− zoom, R
-//! resets. `--orbit` / `--zoom` move the camera by themselves every frame. With
+//! resets. `--displacement FIELD.csv` shows the fabric deformed by a physics field.
+//! `--orbit` / `--zoom` move the camera by themselves every frame. With
 //! `--frames N` it closes after N frames, saving the last one with `--screenshot`.
 
 use std::path::PathBuf;
@@ -43,6 +44,10 @@ pub struct ViewArgs {
     /// Save the last presented frame as a PNG (with --frames).
     #[arg(long)]
     screenshot: Option<PathBuf>,
+    /// Show the fabric deformed by this displacement field (DESIGN §8 CSV; the sheet comes
+    /// from DATA/scene.toml).
+    #[arg(long)]
+    displacement: Option<PathBuf>,
     /// Orbit the camera by this many degrees per frame (a scripted visit).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     orbit: f32,
@@ -88,7 +93,16 @@ pub fn run(a: ViewArgs) -> Result<()> {
         title: format!("Selvedge — {}", frame.name),
         motion: Motion { orbit_deg: a.orbit, zoom: a.zoom },
     };
-    let report = show(&ctx, &model, &camera, &RenderOptions::default(), &opts)?;
+    let deformation = match &a.displacement {
+        Some(p) => Some((p.display().to_string(), super::render::load_deformation(&a.data, p)?)),
+        None => None,
+    };
+    let map = match &deformation {
+        Some((origin, (rest, field))) => Some(rest.deform(field, origin)?),
+        None => None,
+    };
+    let sampler = map.as_ref().map(|m| model.deformed_sampler(m));
+    let report = show(&ctx, &model, &camera, &RenderOptions::default(), &opts, sampler.as_ref())?;
     if a.json {
         print_json(&serde_json::json!({"adapter": ctx.adapter(), "view": frame.name, "report": report}))?;
     } else {
