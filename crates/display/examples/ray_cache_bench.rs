@@ -125,11 +125,9 @@ impl Backend {
         match (self, sampler) {
             (Backend::Cpu, None) => model.render_view(cam, opts),
             (Backend::Cpu, Some(s)) => model.render_deformed(cam, s, opts).view,
-            (Backend::Gpu(g), _) => match deformation {
-                Some(d) => g.renderer.render_deformed(&g.ctx, model, &g.gpu, d, cam, opts),
-                None => g.renderer.render(&g.ctx, model, &g.gpu, cam, opts),
+            (Backend::Gpu(g), _) => {
+                g.renderer.render(&g.ctx, model, &g.gpu, deformation, cam, opts).unwrap_or_else(|e| fail(e.to_string()))
             }
-            .unwrap_or_else(|e| fail(e.to_string())),
         }
     }
 
@@ -230,32 +228,40 @@ fn main() {
         let gpu = GpuModel::upload(&ctx, &model).unwrap_or_else(|e| fail(e.to_string()));
         let target = renderer.target(&ctx, size, size).unwrap_or_else(|e| fail(e.to_string()));
         // One frame first: the driver compiles the pipelines on first use.
-        let _ = renderer.render(&ctx, &model, &gpu, &cam0.resized(16, 16), &opts);
+        let _ = renderer.render(&ctx, &model, &gpu, None, &cam0.resized(16, 16), &opts);
         Backend::Gpu(Box::new(GpuParts { ctx, renderer, gpu, target }))
     } else {
         Backend::Cpu
     };
 
-    // (s) Static view: a full render every frame; cached, every pixel is reused.
-    let mut cache = RayCache::new(size, size);
-    backend.cached(&mut cache, &model, &cam0, &SceneChange::Unchanged, None, None, opts);
-    let mut static_frames = Vec::new();
-    for _ in 0..frames_per {
-        let t0 = clock.now();
-        let (got, counts) = backend.cached(&mut cache, &model, &cam0, &SceneChange::Unchanged, None, None, opts);
-        let cached_ms = ms(t0);
-        let t0 = clock.now();
-        let full = backend.full(&model, &cam0, None, None, &opts);
-        let full_ms = ms(t0);
-        static_frames.push(Frame {
-            cached_ms,
-            full_ms,
-            setup_ms: 0.0,
-            psnr_db: psnr_db(&got, &full),
-            counts,
-            full_samples: full.density_samples,
-        });
-    }
+    // (s) Static view, (b) orbit and (c) pinch zoom: camera steps over the scene at rest
+    // (the identity step for the static view: a full render every frame; cached, every
+    // pixel is reused).
+    let motion = |step: &dyn Fn(&Camera) -> Camera| -> Vec<Frame> {
+        let mut cache = RayCache::new(size, size);
+        let mut cam = cam0;
+        backend.cached(&mut cache, &model, &cam, &SceneChange::Unchanged, None, None, opts);
+        let mut out = Vec::new();
+        for _ in 0..frames_per {
+            cam = step(&cam);
+            let t0 = clock.now();
+            let (got, counts) = backend.cached(&mut cache, &model, &cam, &SceneChange::Unchanged, None, None, opts);
+            let cached_ms = ms(t0);
+            let t0 = clock.now();
+            let full = backend.full(&model, &cam, None, None, &opts);
+            let full_ms = ms(t0);
+            out.push(Frame {
+                cached_ms,
+                full_ms,
+                setup_ms: 0.0,
+                psnr_db: psnr_db(&got, &full),
+                counts,
+                full_samples: full.density_samples,
+            });
+        }
+        out
+    };
+    let static_frames = motion(&|c| *c);
 
     // (a) Still view, a press deepening at the sheet centre.
     let sheet = rest.sheet().clone();
@@ -312,31 +318,6 @@ fn main() {
         });
     }
 
-    // (b) and (c): camera motion over the scene at rest.
-    let motion = |step: &dyn Fn(&Camera) -> Camera| -> Vec<Frame> {
-        let mut cache = RayCache::new(size, size);
-        let mut cam = cam0;
-        backend.cached(&mut cache, &model, &cam, &SceneChange::Unchanged, None, None, opts);
-        let mut out = Vec::new();
-        for _ in 0..frames_per {
-            cam = step(&cam);
-            let t0 = clock.now();
-            let (got, counts) = backend.cached(&mut cache, &model, &cam, &SceneChange::Unchanged, None, None, opts);
-            let cached_ms = ms(t0);
-            let t0 = clock.now();
-            let full = backend.full(&model, &cam, None, None, &opts);
-            let full_ms = ms(t0);
-            out.push(Frame {
-                cached_ms,
-                full_ms,
-                setup_ms: 0.0,
-                psnr_db: psnr_db(&got, &full),
-                counts,
-                full_samples: full.density_samples,
-            });
-        }
-        out
-    };
     let orbit_frames = motion(&|c| orbit(c, 0.5));
     let zoom_frames = motion(&|c| Camera { fx: c.fx * 1.02, fy: c.fy * 1.02, ..*c });
 

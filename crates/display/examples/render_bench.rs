@@ -52,12 +52,12 @@ fn main() {
     let gpu_model = GpuModel::upload(&ctx, &model).unwrap_or_else(|e| panic!("{e}"));
     let upload_ms = clock.now().seconds_since(t0) * 1e3;
     // One warm-up frame (pipeline compilation in the driver), then the timed ones.
-    let _ = renderer.render(&ctx, &model, &gpu_model, &views[0], &opts);
+    let _ = renderer.render(&ctx, &model, &gpu_model, None, &views[0], &opts);
     let mut gpu_ms = Vec::new();
     let mut worst_psnr = f64::INFINITY;
     for (cam, cpu) in views.iter().zip(&cpu_views) {
         let t0 = clock.now();
-        let v = renderer.render(&ctx, &model, &gpu_model, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+        let v = renderer.render(&ctx, &model, &gpu_model, None, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
         gpu_ms.push(clock.now().seconds_since(t0) * 1e3);
         let p = psnr(&over_white(&v), &over_white(cpu)).unwrap_or(f64::NAN);
         worst_psnr = worst_psnr.min(p);

@@ -107,12 +107,14 @@ pub const STATE_WORDS: u32 = 4;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::mem::offset_of;
 
     fn parse(src: &str, path: &str) -> naga::Module {
         validate_wgsl(src, path).unwrap_or_else(|e| panic!("{e}"))
     }
 
-    fn const_u32(module: &naga::Module, name: &str) -> u32 {
+    /// The literal a WGSL constant is initialised with.
+    fn constant(module: &naga::Module, name: &str) -> naga::Literal {
         let c = module
             .constants
             .iter()
@@ -120,21 +122,22 @@ mod tests {
             .unwrap_or_else(|| panic!("{RENDER_WGSL_PATH}: no constant {name}"))
             .1;
         match module.global_expressions[c.init] {
-            naga::Expression::Literal(naga::Literal::U32(v)) => v,
-            ref e => panic!("{RENDER_WGSL_PATH}: {name} is {e:?}, not a u32 literal"),
+            naga::Expression::Literal(l) => l,
+            ref e => panic!("{RENDER_WGSL_PATH}: {name} is {e:?}, not a literal"),
+        }
+    }
+
+    fn const_u32(module: &naga::Module, name: &str) -> u32 {
+        match constant(module, name) {
+            naga::Literal::U32(v) => v,
+            l => panic!("{RENDER_WGSL_PATH}: {name} is {l:?}, not a u32"),
         }
     }
 
     fn const_f32(module: &naga::Module, name: &str) -> f32 {
-        let c = module
-            .constants
-            .iter()
-            .find(|(_, c)| c.name.as_deref() == Some(name))
-            .unwrap_or_else(|| panic!("{RENDER_WGSL_PATH}: no constant {name}"))
-            .1;
-        match module.global_expressions[c.init] {
-            naga::Expression::Literal(naga::Literal::F32(v)) => v,
-            ref e => panic!("{RENDER_WGSL_PATH}: {name} is {e:?}, not an f32 literal"),
+        match constant(module, name) {
+            naga::Literal::F32(v) => v,
+            l => panic!("{RENDER_WGSL_PATH}: {name} is {l:?}, not an f32"),
         }
     }
 
@@ -185,20 +188,18 @@ mod tests {
     #[test]
     fn render_params_mirror_matches_the_wgsl_struct() {
         let module = parse(RENDER_WGSL, RENDER_WGSL_PATH);
-        let p = RenderParams::zeroed();
-        let base = &p as *const _ as usize;
         let rust: [(&str, usize); 11] = [
-            ("c2w", &p.c2w as *const _ as usize - base),
-            ("intrinsics", &p.intrinsics as *const _ as usize - base),
-            ("image", &p.image as *const _ as usize - base),
-            ("box_min", &p.box_min as *const _ as usize - base),
-            ("box_max", &p.box_max as *const _ as usize - base),
-            ("cube", &p.cube as *const _ as usize - base),
-            ("occupancy", &p.occupancy as *const _ as usize - base),
-            ("thresholds", &p.thresholds as *const _ as usize - base),
-            ("mlp", &p.mlp as *const _ as usize - base),
-            ("weight_offsets", &p.weight_offsets as *const _ as usize - base),
-            ("pass_info", &p.pass_info as *const _ as usize - base),
+            ("c2w", offset_of!(RenderParams, c2w)),
+            ("intrinsics", offset_of!(RenderParams, intrinsics)),
+            ("image", offset_of!(RenderParams, image)),
+            ("box_min", offset_of!(RenderParams, box_min)),
+            ("box_max", offset_of!(RenderParams, box_max)),
+            ("cube", offset_of!(RenderParams, cube)),
+            ("occupancy", offset_of!(RenderParams, occupancy)),
+            ("thresholds", offset_of!(RenderParams, thresholds)),
+            ("mlp", offset_of!(RenderParams, mlp)),
+            ("weight_offsets", offset_of!(RenderParams, weight_offsets)),
+            ("pass_info", offset_of!(RenderParams, pass_info)),
         ];
         check_struct(&module, "RenderParams", std::mem::size_of::<RenderParams>(), &rust);
     }
@@ -206,16 +207,14 @@ mod tests {
     #[test]
     fn deform_params_mirror_matches_the_wgsl_struct() {
         let module = parse(RENDER_WGSL, RENDER_WGSL_PATH);
-        let p = DeformParams::zeroed();
-        let base = &p as *const _ as usize;
         let rust: [(&str, usize); 7] = [
-            ("origin", &p.origin as *const _ as usize - base),
-            ("axes", &p.axes as *const _ as usize - base),
-            ("sheet", &p.sheet as *const _ as usize - base),
-            ("flags", &p.flags as *const _ as usize - base),
-            ("rest_grid", &p.rest_grid as *const _ as usize - base),
-            ("u_grid", &p.u_grid as *const _ as usize - base),
-            ("solve", &p.solve as *const _ as usize - base),
+            ("origin", offset_of!(DeformParams, origin)),
+            ("axes", offset_of!(DeformParams, axes)),
+            ("sheet", offset_of!(DeformParams, sheet)),
+            ("flags", offset_of!(DeformParams, flags)),
+            ("rest_grid", offset_of!(DeformParams, rest_grid)),
+            ("u_grid", offset_of!(DeformParams, u_grid)),
+            ("solve", offset_of!(DeformParams, solve)),
         ];
         check_struct(&module, "DeformParams", std::mem::size_of::<DeformParams>(), &rust);
     }

@@ -151,7 +151,6 @@ impl Live<'_> {
             .cache
             .render_frame(&mut exec, &camera, &SceneChange::Unchanged)
             .map_err(|e| GpuError::Operation(format!("rendering a frame: {e}")))?;
-        ctx.wait()?;
         self.render_ms.push(self.clock.now().seconds_since(t0) * 1e3);
         self.pixels[0] += counts.reused as u64;
         self.pixels[1] += counts.repaired as u64;

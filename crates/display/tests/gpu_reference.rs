@@ -107,7 +107,7 @@ fn gpu_views_match_the_cpu_reference() {
         let gpu = GpuModel::upload(&ctx, &m).unwrap_or_else(|e| panic!("{e}"));
         for (k, cam) in views().iter().enumerate() {
             let cpu = m.render_view(cam, &opts);
-            let got = renderer.render(&ctx, &m, &gpu, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+            let got = renderer.render(&ctx, &m, &gpu, None, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
             let p = psnr(&over_grey(&got), &over_grey(&cpu)).unwrap();
             let opaque = cpu.rgba.chunks_exact(4).filter(|p| p[3] > 0.5).count();
             eprintln!("model {seed} (carved {carve}) view {k}: {p:.1} dB, {opaque} opaque pixels");
@@ -172,8 +172,7 @@ fn deformed_gpu_views_match_the_cpu_reference() {
         for (k, cam) in views().iter().enumerate() {
             let cpu = m.render_deformed(cam, &sampler, &opts);
             assert!(cpu.stats.fabric > 0 && cpu.stats.vacated > 0, "{name} view {k}: {:?}", cpu.stats);
-            let got =
-                renderer.render_deformed(&ctx, &m, &gpu, &deformation, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+            let got = renderer.render(&ctx, &m, &gpu, Some(&deformation), cam, &opts).unwrap_or_else(|e| panic!("{e}"));
             let p = psnr(&over_grey(&got), &over_grey(&cpu.view)).unwrap();
             // The press must show: the deformed image is not the static one.
             let still = m.render_view(cam, &opts);
@@ -202,12 +201,12 @@ fn a_deformation_update_rewrites_the_buffers_in_place() {
     let mut deformation = GpuDeformation::upload(&ctx, &zero_s).unwrap_or_else(|e| panic!("{e}"));
     let cam = &views()[1];
     // A zero displacement renders the static image.
-    let flat = renderer.render_deformed(&ctx, &m, &gpu, &deformation, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
-    let still = renderer.render(&ctx, &m, &gpu, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let flat = renderer.render(&ctx, &m, &gpu, Some(&deformation), cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let still = renderer.render(&ctx, &m, &gpu, None, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
     let p = psnr(&over_grey(&flat), &over_grey(&still)).unwrap();
     assert!(p >= 60.0, "zero displacement vs static: {p:.1} dB");
     deformation.update(&ctx, &press_s).unwrap_or_else(|e| panic!("{e}"));
-    let pressed = renderer.render_deformed(&ctx, &m, &gpu, &deformation, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let pressed = renderer.render(&ctx, &m, &gpu, Some(&deformation), cam, &opts).unwrap_or_else(|e| panic!("{e}"));
     let cpu = m.render_deformed(cam, &press_s, &opts);
     let p = psnr(&over_grey(&pressed), &over_grey(&cpu.view)).unwrap();
     assert!(p >= 45.0, "after update: GPU vs CPU {p:.1} dB");

@@ -49,6 +49,25 @@ fn psnr_where_the_press_shows(scene: &Path, pred: &Path, views: usize) -> (f64, 
     (10.0 * (3.0 * n as f64 / se.max(1e-12)).log10(), n)
 }
 
+/// `selvedge view` of view 0 of the deformed_test split at 96² under Xvfb with `extra`
+/// arguments; its JSON report.
+fn view_under_xvfb(model: &Path, scene: &Path, extra: &[&str]) -> serde_json::Value {
+    let out = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 320x240x24", env!("CARGO_BIN_EXE_selvedge"), "view", "--model", s(model)])
+        .args(["--data", s(scene), "--split", "deformed_test", "--view", "0", "--size", "96", "--json"])
+        .args(extra)
+        .output()
+        .expect("xvfb-run is needed for the window test (apt-get install xvfb xauth)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "selvedge view {} under Xvfb failed:\n{stdout}\n{}",
+        extra.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(stdout.lines().last().expect("view JSON")).expect("JSON")
+}
+
 fn eval(scene: &Path, split: &str, pred: &Path) -> (f64, f64) {
     let v: serde_json::Value =
         serde_json::from_str(&selvedge(&["eval", "--data", s(scene), "--split", split, "--pred", s(pred), "--json"]))
@@ -160,19 +179,7 @@ fn pressed_tapestry_matches_its_ground_truth() {
     }
     // The station window under Xvfb: its presented frame against the headless GPU render.
     let shot = dir.path().join("window.png");
-    let xvfb = std::process::Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 320x240x24", env!("CARGO_BIN_EXE_selvedge"), "view", "--model", s(&model)])
-        .args(["--data", s(&scene), "--split", "deformed_test", "--view", "0", "--size", "96", "--frames", "3"])
-        .args(["--screenshot", s(&shot), "--json"])
-        .output()
-        .expect("xvfb-run is needed for the window test (apt-get install xvfb xauth)");
-    let out = String::from_utf8_lossy(&xvfb.stdout);
-    assert!(
-        xvfb.status.success(),
-        "selvedge view under Xvfb failed:\n{out}\n{}",
-        String::from_utf8_lossy(&xvfb.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_str(out.lines().last().expect("view JSON")).expect("JSON");
+    let report = view_under_xvfb(&model, &scene, &["--frames", "3", "--screenshot", s(&shot)]);
     assert_eq!(report["report"]["frames"], 3, "{report}");
     assert_eq!(report["report"]["screenshot"][1], true, "the screenshot is read from the presented surface: {report}");
     let name = format!("{}.png", report["view"].as_str().expect("view name"));
@@ -181,15 +188,11 @@ fn pressed_tapestry_matches_its_ground_truth() {
     assert!(p >= 40.0, "window screenshot vs headless render: {p:.2} dB");
     // The pressed fabric in the window: its frame against the headless pressed GPU render.
     let pressed_shot = dir.path().join("window_pressed.png");
-    let xvfb = std::process::Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 320x240x24", env!("CARGO_BIN_EXE_selvedge"), "view", "--model", s(&model)])
-        .args(["--data", s(&scene), "--split", "deformed_test", "--view", "0", "--size", "96", "--frames", "2"])
-        .args(["--displacement", s(&field), "--screenshot", s(&pressed_shot), "--json"])
-        .output()
-        .expect("xvfb-run");
-    let out = String::from_utf8_lossy(&xvfb.stdout);
-    assert!(xvfb.status.success(), "view --displacement failed:\n{out}\n{}", String::from_utf8_lossy(&xvfb.stderr));
-    let report: serde_json::Value = serde_json::from_str(out.lines().last().expect("view JSON")).expect("JSON");
+    let report = view_under_xvfb(
+        &model,
+        &scene,
+        &["--frames", "2", "--displacement", s(&field), "--screenshot", s(&pressed_shot)],
+    );
     let name = format!("{}.png", report["view"].as_str().expect("view name"));
     let pressed_png = composite(&pressed_shot);
     let p_pressed = selvedge_core::metrics::psnr(&pressed_png, &composite(&deformed_gpu.join(&name))).expect("size");
@@ -204,15 +207,11 @@ fn pressed_tapestry_matches_its_ground_truth() {
     // A scripted orbit in the window: each frame re-rendered through the ray cache; the last
     // presented frame against a headless GPU render of the camera it reports.
     let moved = dir.path().join("orbit.png");
-    let xvfb = std::process::Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 320x240x24", env!("CARGO_BIN_EXE_selvedge"), "view", "--model", s(&model)])
-        .args(["--data", s(&scene), "--split", "deformed_test", "--view", "0", "--size", "96", "--frames", "4"])
-        .args(["--orbit", "0.8", "--zoom", "1.01", "--screenshot", s(&moved), "--json"])
-        .output()
-        .expect("xvfb-run");
-    let out = String::from_utf8_lossy(&xvfb.stdout);
-    assert!(xvfb.status.success(), "view --orbit under Xvfb failed:\n{out}\n{}", String::from_utf8_lossy(&xvfb.stderr));
-    let report: serde_json::Value = serde_json::from_str(out.lines().last().expect("view JSON")).expect("JSON");
+    let report = view_under_xvfb(
+        &model,
+        &scene,
+        &["--frames", "4", "--orbit", "0.8", "--zoom", "1.01", "--screenshot", s(&moved)],
+    );
     let r = &report["report"];
     assert_eq!(r["rendered"], 4, "every moved frame is rendered: {report}");
     assert!(r["pixels"][1].as_u64().is_some_and(|p| p > 500), "moved frames repair pixels: {report}");
@@ -234,7 +233,7 @@ fn pressed_tapestry_matches_its_ground_truth() {
     let renderer = selvedge_display::gpu::GpuRenderer::new(&ctx).expect("pipeline");
     let gpu = selvedge_display::gpu::GpuModel::upload(&ctx, &m).expect("upload");
     let opts = selvedge_core::render::RenderOptions::default();
-    let headless = renderer.render(&ctx, &m, &gpu, &last, &opts).expect("render");
+    let headless = renderer.render(&ctx, &m, &gpu, None, &last, &opts).expect("render");
     let reference: Vec<f32> =
         headless.rgba.chunks_exact(4).flat_map(|p| [0, 1, 2].map(|c| p[c] * p[3] + (1.0 - p[3]))).collect();
     let p = selvedge_core::metrics::psnr(&composite(&moved), &reference).expect("same size");

@@ -611,24 +611,41 @@ impl<'a> SheetDeformation<'a> {
                 let r = self.rest.rest_sample(sc, tc).value;
                 let u = self.u.sample(sc, tc);
                 for (off, sl) in [(r, rest_slopes), (std::array::from_fn(|c| r[c] + u[c]), self.slopes)] {
-                    let rho: [f64; 3] = std::array::from_fn(|c| sl.d_ds[c] * hs + sl.d_dt[c] * ht);
-                    let lo = DVec3::new(sc - hs + off[0] - rho[0], tc - ht + off[1] - rho[1], off[2] - rho[2] - band);
-                    let hi = DVec3::new(sc + hs + off[0] + rho[0], tc + ht + off[1] + rho[1], off[2] + rho[2] + band);
-                    let (mut wmin, mut wmax) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-                    for k in 0..8 {
-                        let p = DVec3::new(
-                            if k & 1 == 0 { lo.x } else { hi.x },
-                            if k & 2 == 0 { lo.y } else { hi.y },
-                            if k & 4 == 0 { lo.z } else { hi.z },
-                        );
-                        let q = self.rest.frame.world_of(p);
-                        wmin = wmin.min(q);
-                        wmax = wmax.max(q);
-                    }
+                    let (wmin, wmax) = self.patch_box([sc, tc], [hs, ht], off, &sl, band);
                     visit(wmin, wmax);
                 }
             }
         }
+    }
+
+    /// World box (min, max corners) of the band over the material patch `centre` ±
+    /// `half`, whose sheet-frame offset at the centre is `off` and varies by at most
+    /// `slopes` × the half-size: the 8 corners of that sheet-frame box, carried to the
+    /// world.
+    fn patch_box(
+        &self,
+        centre: [f64; 2],
+        half: [f64; 2],
+        off: [f64; 3],
+        slopes: &SlopeBounds,
+        band: f64,
+    ) -> (DVec3, DVec3) {
+        let ([sc, tc], [hs, ht]) = (centre, half);
+        let rho: [f64; 3] = std::array::from_fn(|c| slopes.d_ds[c] * hs + slopes.d_dt[c] * ht);
+        let lo = DVec3::new(sc - hs + off[0] - rho[0], tc - ht + off[1] - rho[1], off[2] - rho[2] - band);
+        let hi = DVec3::new(sc + hs + off[0] + rho[0], tc + ht + off[1] + rho[1], off[2] + rho[2] + band);
+        let (mut wmin, mut wmax) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for k in 0..8 {
+            let p = DVec3::new(
+                if k & 1 == 0 { lo.x } else { hi.x },
+                if k & 2 == 0 { lo.y } else { hi.y },
+                if k & 4 == 0 { lo.z } else { hi.z },
+            );
+            let q = self.rest.frame.world_of(p);
+            wmin = wmin.min(q);
+            wmax = wmax.max(q);
+        }
+        (wmin, wmax)
     }
 
     /// A conservative world box (min, max corners) of the moving band over material
@@ -673,8 +690,6 @@ impl<'a> SheetDeformation<'a> {
         let ns = (((s1 - s0) / patch).ceil() as usize).clamp(1, 64);
         let nt = (((t1 - t0) / patch).ceil() as usize).clamp(1, 64);
         let (hs, ht) = (0.5 * (s1 - s0) / ns as f64, 0.5 * (t1 - t0) / nt as f64);
-        let sl = self.slopes;
-        let rho: [f64; 3] = std::array::from_fn(|c| sl.d_ds[c] * hs + sl.d_dt[c] * ht);
         let (mut wmin, mut wmax) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
         for jt in 0..nt {
             let tc = t0 + (2 * jt + 1) as f64 * ht;
@@ -683,18 +698,9 @@ impl<'a> SheetDeformation<'a> {
                 let r = self.rest.rest_sample(sc, tc).value;
                 let u = self.u.sample(sc, tc);
                 let off: [f64; 3] = std::array::from_fn(|c| r[c] + u[c]);
-                let lo = DVec3::new(sc - hs + off[0] - rho[0], tc - ht + off[1] - rho[1], off[2] - rho[2] - band);
-                let hi = DVec3::new(sc + hs + off[0] + rho[0], tc + ht + off[1] + rho[1], off[2] + rho[2] + band);
-                for k in 0..8 {
-                    let p = DVec3::new(
-                        if k & 1 == 0 { lo.x } else { hi.x },
-                        if k & 2 == 0 { lo.y } else { hi.y },
-                        if k & 4 == 0 { lo.z } else { hi.z },
-                    );
-                    let q = self.rest.frame.world_of(p);
-                    wmin = wmin.min(q);
-                    wmax = wmax.max(q);
-                }
+                let (lo, hi) = self.patch_box([sc, tc], [hs, ht], off, &self.slopes, band);
+                wmin = wmin.min(lo);
+                wmax = wmax.max(hi);
             }
         }
         let pad = DVec3::splat(if pad_m.is_finite() { pad_m.max(0.0) } else { 0.0 });

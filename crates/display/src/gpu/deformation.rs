@@ -16,7 +16,7 @@ const GPU_SOLVE_TOLERANCE: f32 = 2e-7;
 /// before it counts as unresolved (f32 rounding of coordinates near 1 m is ~1e-7 m).
 const GPU_RESIDUAL_SLACK: f64 = 4.0;
 
-/// The deformation's device buffers, bound by the renderer's `draw_deformed`.
+/// The deformation's device buffers, bound by the renderer's `draw` when given.
 pub struct GpuDeformation {
     pub(crate) params: wgpu::Buffer,
     pub(crate) nodes: wgpu::Buffer,

@@ -201,35 +201,22 @@ impl GpuRenderer {
         })
     }
 
-    /// Submits the passes that render `camera`'s view of the canonical (undeformed) scene
-    /// into `target` (the camera's size must be the target's); returns once the last pass
+    /// Submits the passes that render `camera`'s view into `target` (the camera's size
+    /// must be the target's): the canonical scene, or deformed as `deformation` says
+    /// (uploaded from a `DeformedSampler` of the same model); returns once the last pass
     /// is queued.
+    #[allow(clippy::too_many_arguments)]
     pub fn draw(
         &self,
         ctx: &GpuContext,
         model: &NerfModel,
         gpu: &GpuModel,
+        deformation: Option<&GpuDeformation>,
         target: &FrameTarget,
         camera: &Camera,
         opts: &RenderOptions,
     ) -> Result<(), GpuError> {
-        self.draw_deformed(ctx, model, gpu, &self.undeformed, target, camera, opts)
-    }
-
-    /// [`GpuRenderer::draw`] of the scene deformed as `deformation` says (uploaded from a
-    /// `DeformedSampler` of the same model).
-    #[allow(clippy::too_many_arguments)]
-    pub fn draw_deformed(
-        &self,
-        ctx: &GpuContext,
-        model: &NerfModel,
-        gpu: &GpuModel,
-        deformation: &GpuDeformation,
-        target: &FrameTarget,
-        camera: &Camera,
-        opts: &RenderOptions,
-    ) -> Result<(), GpuError> {
-        self.dispatch(ctx, model, gpu, deformation, target, camera, opts, 0)
+        self.dispatch(ctx, model, gpu, deformation.unwrap_or(&self.undeformed), target, camera, opts, 0)
     }
 
     /// Marches `jobs` (whole rays or distance ranges of pixels, as
@@ -397,32 +384,19 @@ impl GpuRenderer {
         Ok(())
     }
 
-    /// Renders `camera`'s view of `model` (already uploaded as `gpu`) and reads it back.
+    /// Renders `camera`'s view of `model` (already uploaded as `gpu`), deformed when
+    /// `deformation` is given, and reads it back.
     pub fn render(
         &self,
         ctx: &GpuContext,
         model: &NerfModel,
         gpu: &GpuModel,
+        deformation: Option<&GpuDeformation>,
         camera: &Camera,
         opts: &RenderOptions,
     ) -> Result<RenderedView, GpuError> {
         let target = self.target(ctx, camera.width, camera.height)?;
-        self.draw(ctx, model, gpu, &target, camera, opts)?;
-        target.read(ctx)
-    }
-
-    /// [`GpuRenderer::render`] of the deformed scene.
-    pub fn render_deformed(
-        &self,
-        ctx: &GpuContext,
-        model: &NerfModel,
-        gpu: &GpuModel,
-        deformation: &GpuDeformation,
-        camera: &Camera,
-        opts: &RenderOptions,
-    ) -> Result<RenderedView, GpuError> {
-        let target = self.target(ctx, camera.width, camera.height)?;
-        self.draw_deformed(ctx, model, gpu, deformation, &target, camera, opts)?;
+        self.draw(ctx, model, gpu, deformation, &target, camera, opts)?;
         target.read(ctx)
     }
 }

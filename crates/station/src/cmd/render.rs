@@ -145,10 +145,9 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     for f in &cams.frames {
         let t0 = clock.now();
         let view = match (&sampler, &gpu) {
-            (_, Some((ctx, renderer, uploaded, Some(d)))) => {
-                renderer.render_deformed(ctx, &model, uploaded, d, &f.camera, &opts)?
+            (_, Some((ctx, renderer, uploaded, d))) => {
+                renderer.render(ctx, &model, uploaded, d.as_ref(), &f.camera, &opts)?
             }
-            (_, Some((ctx, renderer, uploaded, None))) => renderer.render(ctx, &model, uploaded, &f.camera, &opts)?,
             (Some(s), None) => {
                 let d = model.render_deformed(&f.camera, s, &opts);
                 stats.merge(&d.stats);
