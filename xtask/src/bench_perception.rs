@@ -1,5 +1,5 @@
 //! `cargo xtask bench perception`: the 1 kHz perception pipeline with ten contacts
-//! (crates/mock-devices/examples/perception_bench.rs, release build): CPU share, per-tick
+//! (crates/mock/examples/perception_bench.rs, release build): CPU share, per-tick
 //! cost, real-time lateness, and the position and attitude error, printed as Markdown.
 
 use anyhow::Result;

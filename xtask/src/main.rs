@@ -84,30 +84,129 @@ fn ci(root: &Path) -> Result<()> {
     Ok(())
 }
 
-/// DESIGN §1's dependency rules, checked on the real dependency graph.
+/// The layering rules ARCHITECTURE.md states (its crate table's "must not depend on"
+/// column), checked on the real dependency graph (`cargo tree`, normal and build edges),
+/// together with the table's own claims: every workspace package has a row, and a crate's
+/// folder is named after its package (`crates/X` holds `selvedge-X`; `crates/station`
+/// holds the `selvedge` binary).
 fn layering(root: &Path) -> Result<()> {
-    let rules: [(&str, &[&str]); 5] = [
-        (
-            "selvedge-types",
-            &["selvedge-core", "selvedge-perception", "selvedge-display", "selvedge-mock", "selvedge-synth"],
-        ),
-        ("selvedge-core", &["selvedge-perception", "selvedge-display", "selvedge-mock", "selvedge-synth"]),
-        ("selvedge-perception", &["selvedge-core", "selvedge-display", "selvedge-synth"]),
-        ("selvedge-display", &["selvedge-perception", "selvedge-mock"]),
-        ("selvedge-mock", &["selvedge-core", "selvedge-display"]),
-    ];
-    for (krate, banned) in rules {
-        let tree =
-            output(root, "cargo", &["tree", "-p", krate, "-e", "normal,build", "--prefix", "none", "--format", "{p}"])?;
+    let doc_path = root.join("ARCHITECTURE.md");
+    let doc = std::fs::read_to_string(&doc_path).with_context(|| format!("reading {}", doc_path.display()))?;
+    let rows = crate_table(&doc).with_context(|| format!("in {}", doc_path.display()))?;
+    let metadata = output(root, "cargo", &["metadata", "--no-deps", "--format-version", "1"])?;
+    let metadata: serde_json::Value = serde_json::from_str(&metadata).context("parsing cargo metadata")?;
+    let packages = metadata["packages"].as_array().context("cargo metadata has no packages")?;
+    let workspace: Vec<(String, PathBuf)> = packages
+        .iter()
+        .filter_map(|p| {
+            let name = p["name"].as_str()?.to_string();
+            let manifest = PathBuf::from(p["manifest_path"].as_str()?);
+            Some((name, manifest.parent()?.strip_prefix(root).ok()?.to_path_buf()))
+        })
+        .collect();
+    for (name, folder) in &workspace {
+        let row = rows.iter().find(|r| &r.package == name).with_context(|| {
+            format!("layering: package {name} ({}) has no row in ARCHITECTURE.md's crate table", folder.display())
+        })?;
+        if Path::new(&row.folder) != folder {
+            bail!("layering: ARCHITECTURE.md puts {name} in {}, but it lives in {}", row.folder, folder.display());
+        }
+        let expected = match folder.file_name().and_then(|f| f.to_str()) {
+            Some("station") => "selvedge".to_string(),
+            Some("xtask") => "xtask".to_string(),
+            Some(f) => format!("selvedge-{f}"),
+            None => bail!("layering: {name} lives at the workspace root"),
+        };
+        if &expected != name {
+            bail!("layering: folder {} holds package {name}; name the folder after the package", folder.display());
+        }
+    }
+    let members: Vec<&str> = workspace.iter().map(|(n, _)| n.as_str()).collect();
+    for row in &rows {
+        if !members.contains(&row.package.as_str()) {
+            bail!("layering: ARCHITECTURE.md lists {}, which is not a workspace package", row.package);
+        }
+        let banned = row.banned(&members)?;
+        if banned.is_empty() {
+            continue;
+        }
+        let tree = output(
+            root,
+            "cargo",
+            &["tree", "-p", &row.package, "-e", "normal,build", "--prefix", "none", "--format", "{p}"],
+        )?;
         for line in tree.lines() {
-            let name = line.split_whitespace().next().unwrap_or("");
-            if banned.contains(&name) {
-                bail!("layering: {krate} depends on {name}, which DESIGN §1 forbids");
+            let dep = line.split_whitespace().next().unwrap_or("");
+            if banned.iter().any(|b| b == dep) {
+                bail!("layering: {} depends on {dep}, which ARCHITECTURE.md forbids", row.package);
             }
         }
     }
-    eprintln!("layering: ok");
+    eprintln!("layering: ok ({} crates, rules from ARCHITECTURE.md)", rows.len());
     Ok(())
+}
+
+/// One row of ARCHITECTURE.md's crate table.
+#[derive(Debug)]
+struct CrateRow {
+    folder: String,
+    package: String,
+    forbidden: String,
+}
+
+impl CrateRow {
+    /// The packages this crate must not depend on: a comma-separated list of workspace
+    /// short names (`core` is `selvedge-core`, `station` is `selvedge`) and, in
+    /// backticks, outside packages by their own names (`` `wgpu` ``); or "any other
+    /// selvedge crate", or "—" for none.
+    fn banned(&self, members: &[&str]) -> Result<Vec<String>> {
+        let text = self.forbidden.trim();
+        if text == "—" || text == "-" {
+            return Ok(Vec::new());
+        }
+        let mut banned = Vec::new();
+        for item in text.split(',').map(str::trim) {
+            if item == "any other selvedge crate" {
+                banned.extend(
+                    members.iter().filter(|m| **m != self.package && m.starts_with("selvedge")).map(|m| m.to_string()),
+                );
+            } else if let Some(outside) = item.strip_prefix('`').and_then(|i| i.strip_suffix('`')) {
+                banned.push(outside.to_string());
+            } else {
+                let package = if item == "station" { "selvedge".to_string() } else { format!("selvedge-{item}") };
+                let found = members.iter().find(|m| **m == package).with_context(|| {
+                    format!("layering: {}'s rule names {item:?}, which is no workspace crate", self.package)
+                })?;
+                banned.push(found.to_string());
+            }
+        }
+        Ok(banned)
+    }
+}
+
+/// The rows of the table whose header starts `| crate | package |`.
+fn crate_table(doc: &str) -> Result<Vec<CrateRow>> {
+    let mut lines = doc.lines().skip_while(|l| !l.starts_with("| crate | package |"));
+    let header = lines.next().context("no crate table (a header `| crate | package | ... | must not depend on |`)")?;
+    let columns: Vec<&str> = header.trim_matches('|').split('|').map(str::trim).collect();
+    let forbidden_col = columns
+        .iter()
+        .position(|c| *c == "must not depend on")
+        .context("the crate table has no `must not depend on` column")?;
+    let rows: Vec<CrateRow> = lines
+        .skip(1) // the |---| line
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| {
+            let cells: Vec<&str> = l.trim().trim_matches('|').split('|').map(str::trim).collect();
+            let cell = |i: usize| cells.get(i).map(|c| c.to_string()).unwrap_or_default();
+            let plain = |i: usize| cell(i).trim_matches('`').to_string();
+            CrateRow { folder: plain(0), package: plain(1), forbidden: cell(forbidden_col) }
+        })
+        .collect();
+    if rows.is_empty() {
+        bail!("the crate table has no rows");
+    }
+    Ok(rows)
 }
 
 fn flag<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
@@ -212,4 +311,30 @@ fn bench_nerf(root: &Path, args: &[String]) -> Result<()> {
     )?;
     println!("## render 512²\n```\n{r512}```");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TABLE: &str = "intro\n\n| crate | package | what | must not depend on |\n|---|---|---|---|\n\
+        | `crates/types` | selvedge-types | plain data | any other selvedge crate, `wgpu` |\n\
+        | `crates/synth` | selvedge-synth | scenes | core, display, `wgpu` |\n\
+        | `crates/station` | selvedge | CLI | — |\n\nafter\n";
+
+    #[test]
+    fn the_crate_table_gives_each_crate_its_banned_packages() {
+        let rows = crate_table(TABLE).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(rows.len(), 3);
+        let members = ["selvedge-types", "selvedge-synth", "selvedge-core", "selvedge-display", "selvedge", "xtask"];
+        let banned = |i: usize| rows[i].banned(&members).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(banned(0), ["selvedge-synth", "selvedge-core", "selvedge-display", "selvedge", "wgpu"]);
+        assert_eq!(banned(1), ["selvedge-core", "selvedge-display", "wgpu"]);
+        assert!(banned(2).is_empty());
+        assert_eq!(rows[1].folder, "crates/synth");
+        // A rule naming no workspace crate is an error, not an empty rule.
+        let typo = CrateRow { folder: String::new(), package: "selvedge-synth".into(), forbidden: "kore".into() };
+        assert!(typo.banned(&members).is_err());
+        assert!(crate_table("no table here").is_err());
+    }
 }

@@ -1,13 +1,11 @@
-//! Physics benchmark (run by `cargo xtask bench physics`): static solve and modal
+//! Physics benchmark (run by `cargo xtask bench physics`; an example of selvedge-core
+//! because it sets selvedge-physics' solver beside core's deformation network): static solve and modal
 //! precompute at several mesh sizes with their error against a fine reference, the cost
 //! of one 1 ms modal step for K = 64, and of evaluating the displacement the renderer
 //! needs per frame. Prints Markdown for docs/benchmarks.md.
 
-use selvedge_core::physics::network::{relative_l2, NetworkConfig, NetworkTrainer, Tape};
-use selvedge_core::physics::{
-    mesh_for_load, LoadCase, ModalBasis, ModalDynamics, PointLoad, Sheet, SheetMesh, SheetSolver,
-};
-use selvedge_types::materials::MaterialLibrary;
+use selvedge_core::network::{relative_l2, NetworkConfig, NetworkTrainer, Tape};
+use selvedge_physics::{mesh_for_load, LoadCase, ModalBasis, ModalDynamics, PointLoad, Sheet, SheetMesh, SheetSolver};
 use selvedge_types::scene::{
     BoundarySpec, DisplacementField, EdgeCondition, MaterialSpec, PrestressSpec, SceneSpec, SheetSpec, SCENE_FORMAT,
 };
@@ -29,7 +27,7 @@ fn tapestry() -> Sheet {
         material: MaterialSpec { preset: Some("wool".into()), ..Default::default() },
         prestress: Some(PrestressSpec { gravity_m_s2: [0.0, -9.81, 0.0], tension_n_m: [0.0, 0.0] }),
     };
-    let lib = MaterialLibrary::builtin().unwrap_or_else(|e| panic!("{e}"));
+    let lib = selvedge_physics::builtin_materials().unwrap_or_else(|e| panic!("{e}"));
     Sheet::from_scene(&scene, &lib, "tapestry").unwrap_or_else(|e| panic!("{e}"))
 }
 

@@ -3,11 +3,11 @@
 //! train_throughput -- [steps]`; run it under `perf record` or callgrind to profile.
 
 use glam::Vec3;
-use selvedge_core::camera::{Aabb, Camera};
 use selvedge_core::dataset::{AabbSource, Dataset, Frame};
 use selvedge_core::rgba::RgbaImage;
 use selvedge_core::train::Trainer;
 use selvedge_core::{ModelConfig, NerfModel, TrainConfig};
+use selvedge_types::camera::{Aabb, Camera};
 use selvedge_types::{Clock, MonotonicClock};
 use std::path::PathBuf;
 

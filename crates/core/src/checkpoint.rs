@@ -3,7 +3,6 @@
 //! all of it, so a wrong, truncated or foreign file is refused with a message, never
 //! half-loaded.
 
-use crate::camera::Aabb;
 use crate::config::ModelConfig;
 use crate::field::NerfField;
 use crate::model::NerfModel;
@@ -11,6 +10,7 @@ use crate::occupancy::OccupancyGrid;
 use glam::Vec3;
 use safetensors::tensor::{Dtype, TensorView};
 use safetensors::SafeTensors;
+use selvedge_types::camera::Aabb;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -215,9 +215,9 @@ fn validate_config(c: &ModelConfig) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::Camera;
     use crate::config::HashGridConfig;
     use crate::render::RenderOptions;
+    use selvedge_types::camera::Camera;
 
     fn tiny() -> NerfModel {
         let cfg = ModelConfig {

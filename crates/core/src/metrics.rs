@@ -502,7 +502,7 @@ mod tests {
             .map(|(name, image)| crate::dataset::Frame {
                 name: name.to_string(),
                 image_path: PathBuf::from(format!("gt/{name}.png")),
-                camera: crate::camera::Camera::from_fov_x(
+                camera: selvedge_types::camera::Camera::from_fov_x(
                     [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 4.0]],
                     0.7,
                     image.width,

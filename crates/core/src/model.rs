@@ -1,13 +1,14 @@
 //! A trained (or training) radiance field together with everything needed to render it:
 //! its configuration, scene box, the field and the occupancy grid.
 
-use crate::camera::{Aabb, Camera};
 use crate::config::ModelConfig;
-use crate::field::{NerfField, UnitCube};
+use crate::field::{FieldBatch, NerfField, UnitCube};
 use crate::occupancy::OccupancyGrid;
 use crate::sampler::MarchParams;
+use glam::Vec3;
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
+use selvedge_types::camera::{Aabb, Camera};
 
 /// The model: field + occupancy grid over a scene box.
 #[derive(Debug, Clone)]
@@ -35,6 +36,26 @@ impl NerfModel {
     /// Assembles a model from loaded parts.
     pub fn from_parts(config: ModelConfig, aabb: Aabb, field: NerfField, occupancy: OccupancyGrid) -> Self {
         NerfModel { config, aabb, cube: UnitCube::for_box(&aabb), field, occupancy }
+    }
+
+    /// Density σ at world points, evaluated in batches; 0 outside the scene box (the
+    /// field is not defined there). For probes of the field such as the rest-sheet fit.
+    pub fn density_at(&self, points: &[Vec3]) -> Vec<f32> {
+        let mut out = vec![0.0; points.len()];
+        let mut batch = FieldBatch::default();
+        let inside: Vec<usize> = (0..points.len()).filter(|&i| self.aabb.contains(points[i])).collect();
+        for chunk in inside.chunks(4096) {
+            batch.clear();
+            for &i in chunk {
+                batch.positions.push(self.cube.to_unit(points[i]));
+                batch.dirs.push([0.0, 0.0, 1.0]);
+            }
+            self.field.forward_density(&mut batch);
+            for (k, &i) in chunk.iter().enumerate() {
+                out[i] = batch.sigma[k];
+            }
+        }
+        out
     }
 
     /// Sampling step and cap: `steps_per_diagonal` steps across the box diagonal.
@@ -71,7 +92,6 @@ impl ModelConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::Vec3;
 
     #[test]
     fn finest_resolution_follows_the_pixel_footprint() {

@@ -2,8 +2,8 @@
 //! grid of cubic cells over the scene box, refreshed from the field's density with decay.
 //! Training and rendering only evaluate samples in occupied cells.
 
-use crate::camera::Aabb;
 use glam::Vec3;
+use selvedge_types::camera::Aabb;
 
 /// Cap on a cell's density estimate, in multiples of the occupancy threshold density.
 pub const OCCUPANCY_CAP: f32 = 10.0;

@@ -7,12 +7,12 @@
 //! only inside a distance range, and reports per ray what a ray cache keeps
 //! ([`RayJob`] → [`RayRecord`]; the contract the GPU renderer implements too).
 
-use crate::camera::{Camera, Ray};
 use crate::deform::{canonical_dir, DeformError, DeformedSampler, MapStats, RestSheet};
 use crate::field::FieldBatch;
 use crate::model::NerfModel;
 use crate::sampler::{walk_lattice, LatticePoint, RaySample};
 use rayon::prelude::*;
+use selvedge_types::camera::{Camera, Ray};
 use selvedge_types::DeformationState;
 
 /// Transmittance below which a ray stops (nothing behind can change the pixel by more
@@ -629,7 +629,8 @@ mod tests {
         cfg.grid.finest_resolution = 64;
         cfg.occupancy_resolution = 64;
         cfg.steps_per_diagonal = 300;
-        let aabb = crate::camera::Aabb::new(glam::Vec3::new(-0.55, -0.75, -0.25), glam::Vec3::new(0.55, 0.75, 0.25));
+        let aabb =
+            selvedge_types::camera::Aabb::new(glam::Vec3::new(-0.55, -0.75, -0.25), glam::Vec3::new(0.55, 0.75, 0.25));
         let mut m = NerfModel::new(cfg, aabb, seed);
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed ^ 0x5eed);
         for v in &mut m.field.grid.params {

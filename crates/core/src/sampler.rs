@@ -2,9 +2,9 @@
 //! (aligned to the ray's own step lattice, so a pixel samples the same points every
 //! frame), skipping each empty cell in one jump to its exit.
 
-use crate::camera::Ray;
 use crate::occupancy::OccupancyGrid;
 use glam::Vec3;
+use selvedge_types::camera::Ray;
 
 /// One sample of a ray ready for the field: its distance along the ray, the point the
 /// field is evaluated at (the ray's own for a static scene, the canonical one for a
@@ -122,7 +122,7 @@ pub fn march(ray: &Ray, grid: &OccupancyGrid, params: MarchParams, jitter: f32, 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::Aabb;
+    use selvedge_types::camera::Aabb;
 
     #[test]
     fn empty_cells_are_skipped_and_occupied_ones_sampled() {

@@ -3,7 +3,6 @@
 //! floor and that training is deterministic for a seed and thread count.
 
 use glam::Vec3;
-use selvedge_core::camera::{Aabb, Camera};
 use selvedge_core::checkpoint;
 use selvedge_core::config::{HashGridConfig, ModelConfig, TrainConfig};
 use selvedge_core::dataset::{AabbSource, Dataset, Frame};
@@ -12,6 +11,7 @@ use selvedge_core::render::RenderOptions;
 use selvedge_core::rgba::RgbaImage;
 use selvedge_core::train::Trainer;
 use selvedge_core::NerfModel;
+use selvedge_types::camera::{Aabb, Camera};
 use std::path::PathBuf;
 
 /// Colour of the square at (x, y) ∈ [−0.5, 0.5]²: smooth bands and a disc.

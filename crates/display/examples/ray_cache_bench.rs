@@ -15,7 +15,6 @@
 use std::path::Path;
 
 use glam::{Mat3, Vec3};
-use selvedge_core::camera::Camera;
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::deform::DeformedSampler;
@@ -26,8 +25,9 @@ use selvedge_core::render::{RenderOptions, RenderedView};
 use selvedge_display::gpu::{FrameTarget, GpuContext, GpuDeformation, GpuExecutor, GpuModel, GpuRenderer};
 use selvedge_display::ray_cache::{CpuExecutor, FrameCounts, RayCache, SceneChange};
 use selvedge_synth::shapes::{PressShape, SHAPE_SPACING_M};
+use selvedge_types::camera::Camera;
 use selvedge_types::scene::DisplacementField;
-use selvedge_types::{Clock, MaterialRegion, MonotonicClock};
+use selvedge_types::{Clock, MaterialRegion, MonotonicClock, SheetChange};
 
 fn over_white(v: &RenderedView) -> Vec<f32> {
     v.rgba.chunks_exact(4).flat_map(|p| [0, 1, 2].map(|c| p[c] * p[3] + (1.0 - p[3]))).collect()
@@ -301,7 +301,7 @@ fn main() {
         backend.upload(&sampler, &mut on_device);
         let setup_ms = ms(t0);
         let t0 = clock.now();
-        let change = SceneChange::deformation(&maps[k - 1], &maps[k], Some(&region));
+        let change = SceneChange::deformation(&maps[k - 1], &maps[k], &SheetChange::Within(region));
         let (got, counts) =
             backend.cached(&mut cache, &model, &cam0, &change, Some(&sampler), on_device.as_ref(), opts);
         let cached_ms = ms(t0);

@@ -4,12 +4,12 @@
 //!
 //! Usage: render_bench MODEL DATA [SPLIT] [SIZE] [FRAMES]
 
-use selvedge_core::camera::Camera;
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::metrics::psnr;
 use selvedge_core::render::{RenderOptions, RenderedView};
 use selvedge_display::gpu::{GpuContext, GpuModel, GpuRenderer};
+use selvedge_types::camera::Camera;
 use selvedge_types::{Clock, MonotonicClock};
 
 fn over_white(v: &RenderedView) -> Vec<f32> {

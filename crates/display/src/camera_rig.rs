@@ -4,7 +4,7 @@
 //! the ray-cache benchmarks move their cameras through it.
 
 use glam::{Mat3, Quat, Vec3};
-use selvedge_core::camera::Camera;
+use selvedge_types::camera::Camera;
 
 /// Narrowest and widest zoom relative to the starting camera.
 const ZOOM_RANGE: (f32, f32) = (0.25, 8.0);

@@ -14,10 +14,10 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use selvedge_core::camera::Camera;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::RenderOptions;
 use selvedge_core::rgba::RgbaImage;
+use selvedge_types::camera::Camera;
 use selvedge_types::{Clock, MonotonicClock};
 use winit::application::ApplicationHandler;
 use winit::event::{ElementState, KeyEvent, MouseButton, MouseScrollDelta, WindowEvent};
@@ -132,7 +132,7 @@ struct Live<'a> {
     clock: MonotonicClock,
     render_ms: Vec<f64>,
     pixels: [u64; 3],
-    last: Option<selvedge_core::camera::Camera>,
+    last: Option<selvedge_types::camera::Camera>,
 }
 
 impl Live<'_> {

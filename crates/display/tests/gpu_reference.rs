@@ -5,13 +5,13 @@
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
-use selvedge_core::camera::{Aabb, Camera};
 use selvedge_core::config::{HashGridConfig, ModelConfig};
 use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::psnr;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::{RayJob, RenderOptions, RenderedView};
 use selvedge_display::gpu::{GpuContext, GpuDeformation, GpuModel, GpuRenderer};
+use selvedge_types::camera::{Aabb, Camera};
 use selvedge_types::scene::{DisplacementField, SheetSpec};
 
 fn context() -> GpuContext {

@@ -5,7 +5,6 @@
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
-use selvedge_core::camera::{Aabb, Camera};
 use selvedge_core::config::{HashGridConfig, ModelConfig};
 use selvedge_core::deform::{RestSheet, SheetDeformation};
 use selvedge_core::metrics::psnr;
@@ -15,8 +14,9 @@ use selvedge_display::ray_cache::{
     CommitError, CpuExecutor, FrameCounts, FrameError, PixelMode, RayCache, RayCacheConfig, RayExecutor, SceneChange,
 };
 use selvedge_synth::shapes::PressShape;
+use selvedge_types::camera::{Aabb, Camera};
 use selvedge_types::scene::{DisplacementField, SheetSpec};
-use selvedge_types::MaterialRegion;
+use selvedge_types::{MaterialRegion, SheetChange};
 
 const SIZE: u32 = 64;
 
@@ -205,7 +205,7 @@ fn a_press_remarches_only_the_rays_through_its_boxes_and_matches_a_full_render()
         let sampler = m.deformed_sampler(&map);
         let full = m.render_deformed(&cam, &sampler, &opts).view;
         let region = press_region(shape);
-        let change = SceneChange::deformation(&previous, &map, Some(&region));
+        let change = SceneChange::deformation(&previous, &map, &SheetChange::Within(region));
         let SceneChange::Dirty(boxes) = &change else { panic!("a press is a change: {change:?}") };
         let mut exec = CpuExecutor::new(&m, Some(&sampler), opts);
         let (got, counts) = frame(&mut cache, &mut exec, &cam, &change);
@@ -251,7 +251,7 @@ fn an_unknown_dirty_region_remarches_the_whole_sheet_exactly() {
     let (_, u) = press(0.08);
     let (before, map) = (deform(&rest, &zero), deform(&rest, &u));
     let sampler = m.deformed_sampler(&map);
-    let change = SceneChange::deformation(&before, &map, None);
+    let change = SceneChange::deformation(&before, &map, &SheetChange::Everywhere);
     let (got, counts) = frame(&mut cache, &mut CpuExecutor::new(&m, Some(&sampler), opts), &cam, &change);
     let full = m.render_deformed(&cam, &sampler, &opts).view;
     assert_eq!(got.rgba, full.rgba);
@@ -287,8 +287,9 @@ fn region_bounds_cover_the_band_over_the_region() {
     let (wlo, whi) = map.region_bounds(&nan, 0.0).expect("NaN is the whole sheet");
     assert!(wlo.cmple(lo).all() && whi.cmpge(hi).all());
     assert!(whi.x - wlo.x >= 2.0 + 2.0 * band && whi.y - wlo.y >= 2.0 + 2.0 * band);
-    let empty_change = SceneChange::deformation(&map, &map, Some(&empty));
+    let empty_change = SceneChange::deformation(&map, &map, &SheetChange::Within(empty));
     assert_eq!(empty_change, SceneChange::Unchanged);
+    assert_eq!(SceneChange::deformation(&map, &map, &SheetChange::Nowhere), SceneChange::Unchanged);
 }
 
 /// Runs `frames` camera steps (`step` maps the previous camera to the next) through the
@@ -514,7 +515,7 @@ fn the_gpu_executor_gives_the_cpu_executors_frames() {
     let (before, map) = (deform(&rest, &zero), deform(&rest, &u));
     let sampler = m.deformed_sampler(&map);
     let deformation = GpuDeformation::upload(&ctx, &sampler).unwrap_or_else(|e| panic!("{e}"));
-    let change = SceneChange::deformation(&before, &map, Some(&press_region(&shape)));
+    let change = SceneChange::deformation(&before, &map, &SheetChange::Within(press_region(&shape)));
     let mut on_cpu = RayCache::new(SIZE, SIZE);
     let mut on_gpu = RayCache::new(SIZE, SIZE);
     let mut cam = camera_at(eye0());

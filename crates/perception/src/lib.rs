@@ -30,13 +30,3 @@ pub mod time;
 pub mod touch;
 
 pub use filters::{OneEuroError, OneEuroFilter, OneEuroParams};
-
-#[cfg(test)]
-mod tests {
-    /// DESIGN §1: perception and core do not depend on each other.
-    #[test]
-    fn does_not_depend_on_core() {
-        let manifest = include_str!("../Cargo.toml");
-        assert!(!manifest.contains("selvedge-core"), "selvedge-perception must not depend on selvedge-core");
-    }
-}

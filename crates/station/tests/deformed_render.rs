@@ -219,7 +219,7 @@ fn pressed_tapestry_matches_its_ground_truth() {
     let num = |v: &serde_json::Value| v.as_f64().expect("number") as f32;
     let rows: Vec<[f32; 4]> = (0..3).map(|i| std::array::from_fn(|k| num(&cam[0][i][k]))).collect();
     let k: [f32; 4] = std::array::from_fn(|i| num(&cam[1][i]));
-    let last = selvedge_core::camera::Camera {
+    let last = selvedge_types::camera::Camera {
         c2w: [rows[0], rows[1], rows[2]],
         fx: k[0],
         fy: k[1],

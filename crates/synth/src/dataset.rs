@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use selvedge_core::camera::Camera;
+use selvedge_types::camera::Camera;
 use selvedge_types::scene::{
     BoundarySpec, DisplacementField, EdgeCondition, MaterialSpec, PrestressSpec, SceneSpec, SheetSpec, SCENE_FORMAT,
 };

@@ -9,7 +9,7 @@
 //!
 //! This crate must never use the NeRF model: it is the independent truth the model's
 //! renders, and its deformed renders, are measured against. It only borrows the camera
-//! convention ([`selvedge_core::camera`]) so that pixels mean the same thing on both sides.
+//! convention ([`selvedge_types::camera`]) so that pixels mean the same thing on both sides.
 //!
 //! What is rendered, exactly:
 //! - **Surface**: the analytic rest surface X(s, t) = origin + s·s_axis + t·t_axis +

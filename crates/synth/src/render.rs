@@ -5,7 +5,7 @@ use image::RgbaImage;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
 use rayon::prelude::*;
-use selvedge_core::camera::{Camera, Ray};
+use selvedge_types::camera::{Camera, Ray};
 
 use crate::surface::{Hit, SheetSurface};
 use crate::texture::TapestryTexture;

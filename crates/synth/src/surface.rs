@@ -10,7 +10,7 @@
 //! its shading normal is the smooth surface's analytic normal at those coordinates.
 
 use rayon::prelude::*;
-use selvedge_core::camera::{Aabb, Ray};
+use selvedge_types::camera::{Aabb, Ray};
 use selvedge_types::scene::{DisplacementField, FieldSample, SheetSpec};
 
 use crate::folds::Folds;

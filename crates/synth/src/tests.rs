@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
-use selvedge_core::camera::{Camera, Ray};
+use selvedge_types::camera::{Camera, Ray};
 use selvedge_types::scene::SceneSpec;
 
 use super::*;

@@ -4,7 +4,7 @@
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
-use selvedge_core::camera::Camera;
+use selvedge_types::camera::Camera;
 use selvedge_types::scene::SheetSpec;
 
 /// Horizontal field of view of every generated camera, radians.
@@ -143,18 +143,10 @@ impl ViewRig {
 /// Largest |x|, |y| of a world point in the camera's normalised image plane (the image
 /// edge is at tan(fov/2)); infinite for points behind the camera.
 fn projected_extent(cam: &Camera, p: [f64; 3]) -> f64 {
-    let m = &cam.c2w;
-    let d: [f64; 3] = std::array::from_fn(|k| p[k] - f64::from(m[k][3]));
-    let col = |c: usize| [f64::from(m[0][c]), f64::from(m[1][c]), f64::from(m[2][c])];
-    let dotc = |c: usize| {
-        let a = col(c);
-        a[0] * d[0] + a[1] * d[1] + a[2] * d[2]
-    };
-    let (x, y, z) = (dotc(0), dotc(1), dotc(2));
-    if z >= 0.0 {
-        return f64::INFINITY;
+    match cam.project(v3(p)) {
+        Some(([px, py], _)) => f64::from(((px - cam.cx) / cam.fx).abs().max(((py - cam.cy) / cam.fy).abs())),
+        None => f64::INFINITY,
     }
-    (x / -z).abs().max((y / -z).abs())
 }
 
 fn v3(a: [f64; 3]) -> Vec3 {

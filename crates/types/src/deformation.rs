@@ -35,24 +35,34 @@ impl MaterialRegion {
     }
 }
 
+/// Where a deformation changed since the previous state, so a ray cache re-marches only
+/// the rays that see it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SheetChange {
+    /// Assume all of the sheet (the first state, or a producer that does not track changes).
+    Everywhere,
+    /// Only inside this material rectangle.
+    Within(MaterialRegion),
+    /// Nowhere: no displacement moved by more than the producer's threshold.
+    Nowhere,
+}
+
 /// The sheet's displacement from its rest shape at `time`: the field the renderer maps
-/// every sample through, with the part of the sheet that changed since the previous state
-/// so a ray cache can re-march only the rays that see it.
+/// every sample through, with the part of the sheet that changed since the previous state.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DeformationState {
     /// When the physics step that produced this state ran (station or replay clock).
     pub time: Timestamp,
     /// Displacement u(s, t) from the rest shape, sheet frame, over the whole sheet.
     pub displacement: DisplacementField,
-    /// Material region whose displacement changed since the previous state; `None` means
-    /// "assume all of it" (the first state, or a producer that does not track changes).
-    pub dirty: Option<MaterialRegion>,
+    /// What changed since the previous state.
+    pub dirty: SheetChange,
 }
 
 impl DeformationState {
     /// A state whose whole sheet counts as changed.
     pub fn new(time: Timestamp, displacement: DisplacementField) -> Self {
-        DeformationState { time, displacement, dirty: None }
+        DeformationState { time, displacement, dirty: SheetChange::Everywhere }
     }
 }
 
@@ -69,6 +79,6 @@ mod tests {
         assert_eq!(u, MaterialRegion { s_min: 0.1, s_max: 0.5, t_min: 0.0, t_max: 0.6 });
         let f = DisplacementField::zeros(2, 2, 1.0, 1.0).unwrap_or_else(|e| panic!("{e}"));
         let s = DeformationState::new(Timestamp(5), f);
-        assert!(s.dirty.is_none() && s.time == Timestamp(5));
+        assert!(s.dirty == SheetChange::Everywhere && s.time == Timestamp(5));
     }
 }

@@ -6,6 +6,7 @@
 //! This crate depends on nothing else in the workspace and holds no handles or locks, so
 //! everything here can travel over channels, be recorded and be replayed.
 
+pub mod camera;
 pub mod clock;
 pub mod deformation;
 pub mod input;
@@ -13,6 +14,7 @@ pub mod load;
 pub mod materials;
 pub mod scene;
 
+pub use camera::{Aabb, Camera, Projection, Ray};
 pub use clock::{Clock, MonotonicClock, Timestamp, VirtualClock};
-pub use deformation::{DeformationState, MaterialRegion};
+pub use deformation::{DeformationState, MaterialRegion, SheetChange};
 pub use input::{Attitude, Contact, ContactPhase, GestureEvent, InputFrame, Staleness};

@@ -1,8 +1,8 @@
-//! Material presets (`configs/materials.toml`) and their resolution against a scene's
-//! `[material]` table: the preset supplies every value, explicit keys override it.
+//! Material presets files and their resolution against a scene's `[material]` table:
+//! the preset supplies every value, explicit keys override it.
 //!
-//! This is only the file format; what the numbers mean (Lamé constants, bending
-//! rigidity) is worked out by the physics code in selvedge-core.
+//! This is only the file format; the presets Selvedge ships, and what the numbers mean
+//! (Lamé constants, bending rigidity), belong to selvedge-physics.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -10,9 +10,6 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::scene::{MaterialSpec, SceneError};
-
-/// The presets shipped with Selvedge (the text of `configs/materials.toml`).
-pub const BUILTIN_MATERIALS_TOML: &str = include_str!("../../../configs/materials.toml");
 
 /// Damping ratio used when neither the preset nor the scene gives one.
 pub const DEFAULT_DAMPING_RATIO: f64 = 0.02;
@@ -48,12 +45,7 @@ pub struct MaterialLibrary {
 }
 
 impl MaterialLibrary {
-    /// The presets shipped in `configs/materials.toml`.
-    pub fn builtin() -> Result<Self, SceneError> {
-        Self::from_toml_str(BUILTIN_MATERIALS_TOML, "configs/materials.toml")
-    }
-
-    /// Reads a presets file (same format as `configs/materials.toml`); errors name the file.
+    /// Reads a presets file (one table per preset); errors name the file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, SceneError> {
         let path = path.as_ref();
         let text =
@@ -157,17 +149,17 @@ impl MaterialValues {
 mod tests {
     use super::*;
 
-    #[test]
-    fn builtin_presets_parse_and_cover_the_four_fabrics() {
-        let lib = MaterialLibrary::builtin().unwrap_or_else(|e| panic!("{e}"));
-        for name in ["silk", "cotton", "linen", "wool"] {
-            assert!(lib.get(name).is_some(), "missing preset {name}");
-        }
+    /// Two presets in the presets-file format.
+    fn library() -> MaterialLibrary {
+        let text = "[silk]\nyoung_modulus_pa = 5e7\npoisson_ratio = 0.3\nareal_density_kg_m2 = 0.069\n\
+                    thickness_m = 1e-4\n[wool]\nyoung_modulus_pa = 2e7\npoisson_ratio = 0.3\n\
+                    areal_density_kg_m2 = 0.3\nthickness_m = 1e-3\ndamping_ratio = 0.05\n";
+        MaterialLibrary::from_toml_str(text, "presets.toml").unwrap_or_else(|e| panic!("{e}"))
     }
 
     #[test]
     fn explicit_keys_override_the_preset() {
-        let lib = MaterialLibrary::builtin().unwrap_or_else(|e| panic!("{e}"));
+        let lib = library();
         let spec = MaterialSpec { preset: Some("silk".into()), poisson_ratio: Some(0.45), ..Default::default() };
         let v = lib.resolve(&spec, "scene.toml").unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(v.poisson_ratio, 0.45);
@@ -176,7 +168,7 @@ mod tests {
 
     #[test]
     fn errors_name_the_key() {
-        let lib = MaterialLibrary::builtin().unwrap_or_else(|e| panic!("{e}"));
+        let lib = library();
         let spec = MaterialSpec { young_modulus_pa: Some(1e8), ..Default::default() };
         let e = lib.resolve(&spec, "scene.toml").err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("material.poisson_ratio") && e.contains("scene.toml"), "{e}");

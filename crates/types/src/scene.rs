@@ -190,7 +190,7 @@ pub struct BoundarySpec {
 }
 
 /// Material parameters as written: a preset name and explicit overrides. Resolving the
-/// preset against `configs/materials.toml` happens in the physics code.
+/// preset against the shipped presets happens in selvedge-physics.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSpec {

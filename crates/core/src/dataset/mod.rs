@@ -36,8 +36,8 @@ use rayon::prelude::*;
 pub use error::DatasetError;
 use parse::{BoxSpec, RawFrame};
 
-use crate::camera::{Aabb, Camera};
 use crate::rgba::RgbaImage;
+use selvedge_types::camera::{Aabb, Camera};
 
 /// Where a dataset's scene box came from.
 #[derive(Debug, Clone, PartialEq, Eq)]

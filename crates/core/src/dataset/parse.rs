@@ -9,7 +9,7 @@ use glam::Vec3;
 use serde_json::{Map, Value};
 
 use super::error::DatasetError;
-use crate::camera::{Aabb, Camera};
+use selvedge_types::camera::{Aabb, Camera};
 
 /// Tolerance on the bottom row [0, 0, 0, 1] of a 4×4 transform.
 const BOTTOM_ROW_TOL: f64 = 1e-4;

@@ -9,7 +9,7 @@
 
 use glam::{DMat3, DVec3, Vec3};
 
-use crate::camera::{Aabb, Camera};
+use selvedge_types::camera::{Aabb, Camera};
 
 /// Margin on the visible half-width at the centre's depth.
 const FOV_MARGIN: f64 = 1.1;

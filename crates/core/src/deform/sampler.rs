@@ -15,9 +15,9 @@ use glam::{DMat3, DVec3, Vec3};
 
 use super::canonical_map::{SampleMap, SheetDeformation};
 use super::polar::polar_decomposition;
-use crate::camera::Ray;
 use crate::occupancy::OccupancyGrid;
 use crate::sampler::{walk_lattice, LatticePoint, MarchParams, RaySample};
+use selvedge_types::camera::Ray;
 
 /// The view direction the colour network sees for `sample`: Rᵀ·dir with R the polar
 /// rotation of its deformation gradient, or `dir` itself (bit for bit) without one.

@@ -1,7 +1,6 @@
 //! Shared test fields, and the sampler and renderer under deformation.
 
 use super::*;
-use crate::camera::{Aabb, Camera, Ray};
 use crate::config::ModelConfig;
 use crate::model::NerfModel;
 use crate::occupancy::OccupancyGrid;
@@ -10,6 +9,7 @@ use crate::sampler::{march, MarchParams, RaySample};
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
+use selvedge_types::camera::{Aabb, Camera, Ray};
 use selvedge_types::scene::{DisplacementField, SheetSpec};
 use selvedge_types::{DeformationState, Timestamp};
 

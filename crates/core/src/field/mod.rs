@@ -10,10 +10,10 @@ pub mod sh;
 pub use hash_grid::{GridLevel, HashGrid, TouchedEntries, HASH_PRIMES};
 pub use mlp::{Mlp, MlpActivations};
 
-use crate::camera::Aabb;
 use crate::config::ModelConfig;
 use glam::Vec3;
 use rand::Rng;
+use selvedge_types::camera::Aabb;
 use sh::{sh_degree4, SH_COEFFS};
 
 /// Width of the density MLP's output: log-density plus 15 geometry features.

@@ -3,9 +3,9 @@
 //! read back. The jobs' pixels of the target's image are rewritten in place, so the
 //! window can blit the target while reused pixels keep the last frame's values.
 
-use selvedge_core::camera::Camera;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::{RayJob, RayRecord, RenderOptions};
+use selvedge_types::camera::Camera;
 
 use super::context::{GpuContext, GpuError};
 use super::deformation::GpuDeformation;

@@ -2,9 +2,9 @@
 //! then `resolve`; the result read back as a [`RenderedView`] (the same type the CPU
 //! reference renderer returns, so both go through one PNG writer and one metric).
 
-use selvedge_core::camera::Camera;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::{RayJob, RayRecord, RenderOptions, RenderedView, MIN_TRANSMITTANCE};
+use selvedge_types::camera::Camera;
 
 use super::context::{GpuContext, GpuError};
 use super::deformation::GpuDeformation;

@@ -2,9 +2,9 @@
 //! re-marched, from the physics' dirty material region under the old and new field.
 
 use glam::{DVec3, Vec3};
-use selvedge_core::camera::{Aabb, Ray};
 use selvedge_core::deform::SheetDeformation;
-use selvedge_types::MaterialRegion;
+use selvedge_types::camera::{Aabb, Ray};
+use selvedge_types::{MaterialRegion, SheetChange};
 
 /// Padding of the dirty boxes [`SceneChange::deformation`] makes (metres): far above the
 /// f32 rounding of a sample point, far below a pixel footprint.
@@ -25,24 +25,27 @@ pub enum SceneChange {
 impl SceneChange {
     /// The change of a deformation step from `previous` to `current` (two deformations
     /// of the same rest sheet; after a static frame, `previous` is the rest sheet deformed
-    /// by a zero field), given `DeformationState::dirty` (`None`: the whole sheet): the
-    /// world boxes of the changed region's band under both, the fabric's old and new
-    /// places ([`SheetDeformation::region_bounds`]), padded by [`DIRTY_PAD_M`].
+    /// by a zero field), given `DeformationState::dirty`: the world boxes of the changed
+    /// region's band under both, the fabric's old and new places
+    /// ([`SheetDeformation::region_bounds`]), padded by [`DIRTY_PAD_M`].
     pub fn deformation(
         previous: &SheetDeformation<'_>,
         current: &SheetDeformation<'_>,
-        dirty: Option<&MaterialRegion>,
+        dirty: &SheetChange,
     ) -> SceneChange {
-        let whole = MaterialRegion {
-            s_min: f64::NEG_INFINITY,
-            s_max: f64::INFINITY,
-            t_min: f64::NEG_INFINITY,
-            t_max: f64::INFINITY,
+        let region = match dirty {
+            SheetChange::Nowhere => return SceneChange::Unchanged,
+            SheetChange::Within(r) => *r,
+            SheetChange::Everywhere => MaterialRegion {
+                s_min: f64::NEG_INFINITY,
+                s_max: f64::INFINITY,
+                t_min: f64::NEG_INFINITY,
+                t_max: f64::INFINITY,
+            },
         };
-        let region = dirty.unwrap_or(&whole);
         let boxes: Vec<Aabb> = [previous, current]
             .iter()
-            .filter_map(|d| d.region_bounds(region, DIRTY_PAD_M))
+            .filter_map(|d| d.region_bounds(&region, DIRTY_PAD_M))
             .map(|(lo, hi)| to_box(lo, hi))
             .collect();
         if boxes.is_empty() {

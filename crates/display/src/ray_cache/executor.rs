@@ -2,10 +2,10 @@
 
 use std::convert::Infallible;
 
-use selvedge_core::camera::Camera;
 use selvedge_core::deform::DeformedSampler;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::{RayJob, RayRecord, RenderOptions};
+use selvedge_types::camera::Camera;
 
 /// Marches ray jobs for the cache: the CPU reference ([`CpuExecutor`]) or a GPU renderer.
 pub trait RayExecutor {

@@ -43,11 +43,11 @@ pub use signature::{SIGNATURE_LEVELS, SIGNATURE_MAX_FEATURES};
 use change::hits_any;
 use signature::{cosine, signature, signature_len, SIGNATURE_MAX};
 
-use glam::{Mat3, Vec3};
+use glam::Vec3;
 use rayon::prelude::*;
-use selvedge_core::camera::{Aabb, Camera};
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::{RayJob, RayRecord, RenderedView};
+use selvedge_types::camera::{Aabb, Camera, Projection};
 
 /// No entry / no job.
 const NONE: u32 = u32::MAX;
@@ -253,54 +253,20 @@ fn usable(c: &Camera) -> bool {
         && c.fy != 0.0
 }
 
-/// World → image of one camera: continuous pixel coordinates and the distance from
-/// the camera centre.
-struct Projector {
-    w2c: Mat3,
-    centre: Vec3,
-    cam: Camera,
-}
-
-impl Projector {
-    fn new(cam: &Camera) -> Option<Self> {
-        let m = &cam.c2w;
-        let c2w = Mat3::from_cols(
-            Vec3::new(m[0][0], m[1][0], m[2][0]),
-            Vec3::new(m[0][1], m[1][1], m[2][1]),
-            Vec3::new(m[0][2], m[1][2], m[2][2]),
+/// The image rectangle [x0, y0, x1, y1] (pixels, padded by one) holding the
+/// projection of box `b`, or `None` when a corner is not in front of the camera.
+fn image_rect(proj: &Projection, b: &Aabb) -> Option<[f32; 4]> {
+    let mut r = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
+    for k in 0..8 {
+        let c = Vec3::new(
+            if k & 1 == 0 { b.min.x } else { b.max.x },
+            if k & 2 == 0 { b.min.y } else { b.max.y },
+            if k & 4 == 0 { b.min.z } else { b.max.z },
         );
-        let w2c = c2w.inverse();
-        w2c.is_finite().then_some(Projector { w2c, centre: cam.position(), cam: *cam })
+        let ([x, y], _) = proj.project(c)?;
+        r = [r[0].min(x), r[1].min(y), r[2].max(x), r[3].max(y)];
     }
-
-    fn project(&self, x: Vec3) -> Option<([f32; 2], f32)> {
-        let d = self.w2c * (x - self.centre);
-        let z = -d.z;
-        let in_front = z > 1e-9; // false for NaN too
-        if !in_front {
-            return None;
-        }
-        let px = self.cam.cx + self.cam.fx * d.x / z;
-        let py = self.cam.cy - self.cam.fy * d.y / z;
-        let dist = (x - self.centre).length();
-        (px.is_finite() && py.is_finite() && dist.is_finite()).then_some(([px, py], dist))
-    }
-
-    /// The image rectangle [x0, y0, x1, y1] (pixels, padded by one) holding the
-    /// projection of box `b`, or `None` when a corner is not in front of the camera.
-    fn rect(&self, b: &Aabb) -> Option<[f32; 4]> {
-        let mut r = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
-        for k in 0..8 {
-            let c = Vec3::new(
-                if k & 1 == 0 { b.min.x } else { b.max.x },
-                if k & 2 == 0 { b.min.y } else { b.max.y },
-                if k & 4 == 0 { b.min.z } else { b.max.z },
-            );
-            let ([x, y], _) = self.project(c)?;
-            r = [r[0].min(x), r[1].min(y), r[2].max(x), r[3].max(y)];
-        }
-        Some([r[0] - 1.0, r[1] - 1.0, r[2] + 1.0, r[3] + 1.0])
-    }
+    Some([r[0] - 1.0, r[1] - 1.0, r[2] + 1.0, r[3] + 1.0])
 }
 
 /// One pixel's decision.
@@ -390,7 +356,7 @@ impl RayCache {
         let decisions: Vec<Decision> = match (cached, boxes, store) {
             (Some(_), None, true) => vec![Decision::Full(Why::Dirty); n],
             (Some(prev), Some(boxes), true) if prev == *camera => self.decide_still(camera, boxes),
-            (Some(_), Some(boxes), true) => match Projector::new(camera) {
+            (Some(_), Some(boxes), true) => match camera.projection() {
                 Some(proj) => self.decide_moved(model, camera, &proj, boxes),
                 None => vec![Decision::Full(Why::Unsourced); n],
             },
@@ -459,8 +425,8 @@ impl RayCache {
         }
         let w = camera.width as usize;
         let everywhere = [f32::NEG_INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::INFINITY];
-        let rects: Vec<[f32; 4]> = match Projector::new(camera) {
-            Some(proj) => boxes.iter().map(|b| proj.rect(b).unwrap_or(everywhere)).collect(),
+        let rects: Vec<[f32; 4]> = match camera.projection() {
+            Some(proj) => boxes.iter().map(|b| image_rect(&proj, b).unwrap_or(everywhere)).collect(),
             None => vec![everywhere; boxes.len()],
         };
         (0..n)
@@ -479,7 +445,7 @@ impl RayCache {
 
     /// Camera moved: forward splat of the cached key points with a z-test, then one
     /// prediction per pixel.
-    fn decide_moved(&self, model: &NerfModel, camera: &Camera, proj: &Projector, boxes: &[Aabb]) -> Vec<Decision> {
+    fn decide_moved(&self, model: &NerfModel, camera: &Camera, proj: &Projection, boxes: &[Aabb]) -> Vec<Decision> {
         let (w, h) = (camera.width as usize, camera.height as usize);
         let n = w * h;
         // Where each cached surface point lands in the new view (NaN: nowhere, or its

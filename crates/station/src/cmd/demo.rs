@@ -3,9 +3,11 @@
 //! sheet solver and score the deformed render against the generator's exact ground
 //! truth of the pressed sheet.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
-use std::path::PathBuf;
+use selvedge_physics::{builtin_materials, solve_static, LoadCase, PointLoad, Sheet, SheetMesh, DEFAULT_MESH};
+use selvedge_types::scene::SceneSpec;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `selvedge demo`.
 #[derive(Args, Debug, Clone)]
@@ -22,6 +24,20 @@ pub struct DemoArgs {
     /// Seed for the scene and training.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+}
+
+/// A fingertip press (1 cm contact) at `at_m` on the sheet of `scene`, scaled to
+/// `depth_m` deep, solved on the default mesh and written to `out` as a field CSV.
+fn press_sheet(scene: &Path, at_m: [f64; 2], depth_m: f64, out: &Path) -> Result<()> {
+    let spec = SceneSpec::load(scene)?;
+    let sheet = Sheet::from_scene(&spec, &builtin_materials()?, &scene.display().to_string())?;
+    let press = PointLoad { at: at_m, force: [0.0, 0.0, -1.0], radius: 0.01 };
+    let load = LoadCase { points: vec![press], ..Default::default() };
+    let grid = SheetMesh::with_long_side(DEFAULT_MESH, sheet.size).nodes();
+    let solution = solve_static(sheet, DEFAULT_MESH, &load, Some(depth_m))
+        .with_context(|| format!("pressing the sheet of {}", scene.display()))?;
+    solution.displacement.to_field(grid)?.save(out)?;
+    Ok(())
 }
 
 /// Runs the command.
@@ -45,7 +61,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         json: false,
     })?;
     eprintln!("[2/6] pressing the sheet 6 cm deep at its centre (sheet solver) and rendering the ground truth");
-    super::physics::solve_press(&scene.join("scene.toml"), [0.5, 0.7], 0.06, &press)?;
+    press_sheet(&scene.join("scene.toml"), [0.5, 0.7], 0.06, &press)?;
     super::scene::run(super::scene::SceneArgs {
         preset: "tapestry".into(),
         out: pressed.clone(),

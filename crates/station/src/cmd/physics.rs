@@ -5,14 +5,15 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use clap::{Args, Subcommand};
-use selvedge_core::physics::wind::{add_wind_forces, Wind, WindLevel};
-use selvedge_core::physics::{
-    mesh_for_load, LoadCase, ModalBasis, ModalDynamics, Sheet, SheetMesh, SheetSolver, DEFAULT_MESH,
+use clap::{Args, Subcommand, ValueEnum};
+use selvedge_physics::wind::{Wind, WindLevel};
+use selvedge_physics::{
+    builtin_materials, solve_static, LoadCase, ModalBasis, Sheet, SheetMesh, SheetSolver, Simulation, SimulationConfig,
+    DEFAULT_MESH,
 };
 use selvedge_types::load::LoadSpec;
 use selvedge_types::materials::MaterialLibrary;
-use selvedge_types::scene::{DisplacementField, SceneSpec};
+use selvedge_types::scene::{EdgeCondition, SceneSpec};
 use selvedge_types::{Clock, MonotonicClock};
 
 use crate::output::print_json;
@@ -51,16 +52,53 @@ struct FitSheetArgs {
     /// Material preset written into scene.toml.
     #[arg(long, default_value = "wool")]
     preset: String,
-    /// Edge held in the rest state: s_min, s_max, t_min, t_max (pinned) or none. A pinned
-    /// edge also gets gravity prestress (world −y).
-    #[arg(long, default_value = "t_max")]
-    pinned: String,
+    /// Edge held in the rest state (pinned), or none. A pinned edge also gets gravity
+    /// prestress (world −y).
+    #[arg(long, value_enum, default_value_t = PinnedEdge::TMax)]
+    pinned: PinnedEdge,
     /// Densities below this are empty space.
     #[arg(long, default_value_t = 5.0)]
     threshold: f32,
     /// Print a JSON summary.
     #[arg(long)]
     json: bool,
+}
+
+/// `fit-sheet --pinned`: which edge of the fitted sheet hangs from its rail.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+#[value(rename_all = "snake_case")]
+enum PinnedEdge {
+    SMin,
+    SMax,
+    TMin,
+    TMax,
+    None,
+}
+
+/// `simulate --wind`: the gust model's level (docs/physics.md).
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum WindArg {
+    Low,
+    Medium,
+    High,
+}
+
+impl WindArg {
+    fn level(self) -> WindLevel {
+        match self {
+            WindArg::Low => WindLevel::Low,
+            WindArg::Medium => WindLevel::Medium,
+            WindArg::High => WindLevel::High,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            WindArg::Low => "low",
+            WindArg::Medium => "medium",
+            WindArg::High => "high",
+        }
+    }
 }
 
 /// What every physics command needs to build the sheet.
@@ -73,7 +111,7 @@ struct SheetArgs {
     #[arg(long, default_value_t = DEFAULT_MESH)]
     mesh: usize,
     /// Material presets to resolve `material.preset` against (default: the built-in
-    /// configs/materials.toml).
+    /// silk, cotton, linen and wool of crates/physics/materials.toml).
     #[arg(long)]
     materials: Option<PathBuf>,
 }
@@ -113,9 +151,9 @@ struct ModesArgs {
 struct SimulateArgs {
     #[command(flatten)]
     sheet: SheetArgs,
-    /// Wind level: low, medium or high (see docs/physics.md for the gust model).
-    #[arg(long)]
-    wind: Option<String>,
+    /// Wind level (see docs/physics.md for the gust model).
+    #[arg(long, value_enum)]
+    wind: Option<WindArg>,
     /// A constant load applied from t = 0.
     #[arg(long)]
     load: Option<PathBuf>,
@@ -181,7 +219,7 @@ struct SimulationIndex {
     seconds: f64,
     step_s: f64,
     modes: usize,
-    wind: Option<String>,
+    wind: Option<&'static str>,
     frequencies_hz: Vec<f64>,
     frames: Vec<FrameEntry>,
 }
@@ -189,7 +227,7 @@ struct SimulationIndex {
 /// Runs the command.
 pub fn run(a: PhysicsArgs) -> Result<()> {
     match a.command {
-        PhysicsCommand::Solve(s) => solve(s).map(|_| ()),
+        PhysicsCommand::Solve(s) => solve(s),
         PhysicsCommand::Modes(m) => modes(m).map(|_| ()),
         PhysicsCommand::Simulate(s) => simulate(s),
         PhysicsCommand::FitSheet(f) => fit_sheet(f),
@@ -203,7 +241,7 @@ fn load_sheet(a: &SheetArgs) -> Result<Sheet> {
     let scene = SceneSpec::load(&a.scene)?;
     let library = match &a.materials {
         Some(p) => MaterialLibrary::load(p)?,
-        None => MaterialLibrary::builtin()?,
+        None => builtin_materials()?,
     };
     Ok(Sheet::from_scene(&scene, &library, &a.scene.display().to_string())?)
 }
@@ -214,79 +252,49 @@ fn build_solver(a: &SheetArgs) -> Result<SheetSolver> {
     SheetSolver::new(sheet, mesh).with_context(|| format!("building the sheet of {}", a.scene.display()))
 }
 
-fn load_case(path: &Path) -> Result<(LoadCase, Vec<[f64; 2]>)> {
-    let spec = LoadSpec::load(path)?;
-    let points = spec.point.iter().map(|p| p.at_m).collect();
-    Ok((LoadCase::from_spec(&spec), points))
+fn load_case(path: &Path) -> Result<LoadCase> {
+    Ok(LoadCase::from_spec(&LoadSpec::load(path)?))
 }
 
-/// A fingertip press (1 cm contact) at `at_m` on `scene`'s sheet, scaled to `depth_m`,
-/// solved on the default mesh and written to `out` (what `demo` shows the visitor's press with).
-pub fn solve_press(scene: &Path, at_m: [f64; 2], depth_m: f64, out: &Path) -> Result<SolveSummary> {
-    let dir = out.parent().unwrap_or_else(|| Path::new("."));
-    let load = dir.join("press_load.toml");
-    let text = format!("[[point]]\nat_m = [{}, {}]\nforce_n = [0.0, 0.0, -1.0]\nradius_m = 0.01\n", at_m[0], at_m[1]);
-    std::fs::write(&load, text).with_context(|| format!("writing {}", load.display()))?;
-    solve(SolveArgs {
-        sheet: SheetArgs { scene: scene.to_path_buf(), mesh: DEFAULT_MESH, materials: None },
-        load,
-        out: out.to_path_buf(),
-        depth_m: Some(depth_m),
-        json: false,
-    })
-}
-
-fn solve(a: SolveArgs) -> Result<SolveSummary> {
+fn solve(a: SolveArgs) -> Result<()> {
     let clock = MonotonicClock::new();
     let t0 = clock.now();
-    let (load, points) = load_case(&a.load)?;
-    let sheet = load_sheet(&a.sheet)?;
-    // The field is written on the regular grid of --mesh; the solve itself refines
-    // around point forces (see mesh_for_load).
-    let grid = SheetMesh::with_long_side(a.sheet.mesh, sheet.size).nodes();
-    let mesh = mesh_for_load(&sheet, a.sheet.mesh, &load);
-    let solver = SheetSolver::new(sheet, mesh)?;
-    let u = solver
-        .solve(&load)
-        .with_context(|| format!("solving {} under {}", a.sheet.scene.display(), a.load.display()))?;
-    let seconds = clock.now().seconds_since(t0);
-    let (mut max, at) = u.max_abs_normal(&points);
-    let mut load_scale = 1.0;
-    let mut u = u;
+    let load = load_case(&a.load)?;
     if let Some(depth) = a.depth_m {
         if !(depth.is_finite() && depth > 0.0) {
             bail!("--depth-m {depth}: must be positive");
         }
-        if max == 0.0 {
-            bail!("--depth-m: the load does not move the sheet out of its plane, so it cannot be scaled to a depth");
-        }
-        load_scale = depth / max;
-        u = u.scaled(load_scale);
-        max = depth;
     }
-    u.to_field(grid)?.save(&a.out)?;
+    let sheet = load_sheet(&a.sheet)?;
+    // The field is written on the regular grid of --mesh; the solve itself refines
+    // around point forces (see mesh_for_load).
+    let grid = SheetMesh::with_long_side(a.sheet.mesh, sheet.size).nodes();
+    let solution = solve_static(sheet, a.sheet.mesh, &load, a.depth_m)
+        .with_context(|| format!("solving {} under {}", a.sheet.scene.display(), a.load.display()))?;
+    let seconds = clock.now().seconds_since(t0);
+    solution.displacement.to_field(grid)?.save(&a.out)?;
     let summary = SolveSummary {
-        max_abs_u_n_m: max,
-        at_m: at,
-        dofs: solver.equations(),
+        max_abs_u_n_m: solution.max_abs_u_n_m,
+        at_m: solution.at_m,
+        dofs: solution.equations,
         seconds,
-        mesh: solver.mesh().cells,
-        load_scale,
+        mesh: solution.mesh_cells,
+        load_scale: solution.load_scale,
     };
     if a.json {
         print_json(&summary)?;
     } else {
         eprintln!(
             "max |u_n| = {:.6e} m at ({:.4}, {:.4}) m; {} unknowns; {:.3} s; wrote {}",
-            max,
-            at[0],
-            at[1],
+            summary.max_abs_u_n_m,
+            summary.at_m[0],
+            summary.at_m[1],
             summary.dofs,
             seconds,
             a.out.display()
         );
     }
-    Ok(summary)
+    Ok(())
 }
 
 fn modes(a: ModesArgs) -> Result<ModesSummary> {
@@ -322,61 +330,44 @@ fn simulate(a: SimulateArgs) -> Result<()> {
     if a.modes == 0 {
         bail!("--modes must be at least 1");
     }
-    let wind_level = match &a.wind {
-        Some(w) => Some(WindLevel::parse(w).with_context(|| format!("--wind {w:?}: expected low, medium or high"))?),
-        None => None,
-    };
-    if wind_level.is_none() && a.load.is_none() {
+    if a.wind.is_none() && a.load.is_none() {
         bail!("nothing drives the sheet: give --wind and/or --load");
     }
     let solver = build_solver(&a.sheet)?;
-    let basis = ModalBasis::compute(&solver, a.modes)?;
-    let dt = 1e-3;
-    let mut dynamics = ModalDynamics::new(&basis, dt)?;
-    let mut constant = vec![0.0; basis.len()];
+    let config = SimulationConfig { modes: a.modes, ..Default::default() };
+    let mut sim = Simulation::new(&solver, &config)?;
     if let Some(p) = &a.load {
-        let (load, _) = load_case(p)?;
-        basis.modal_forces(&load, &mut constant);
+        sim.set_constant_load(&load_case(p)?);
     }
-    let wind = wind_level.map(|w| Wind::new(w, solver.sheet().size[0], a.seed));
-    let patterns = wind.as_ref().map(|w| w.modal_patterns(&basis));
+    sim.set_wind(a.wind.map(|w| Wind::new(w.level(), solver.sheet().size[0], a.seed)));
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let [ni, nj] = basis.mesh().nodes();
-    let size = basis.mesh().size;
-    let mut field = DisplacementField::zeros(ni, nj, size[0], size[1])?;
+    let dt = config.step_s;
     let total_steps = (a.seconds / dt).round() as u64;
     let frame_every = 1.0 / a.fps;
     let mut next_frame = 0.0;
     let mut frames = Vec::new();
-    let mut forces = vec![0.0; basis.len()];
-    for step in 0..=total_steps {
-        let time = step as f64 * dt;
+    loop {
+        let time = sim.time_s();
         if time + 0.5 * dt >= next_frame {
-            dynamics.displacement_into(&basis, &mut field)?;
+            let field = sim.displacement()?;
             let file = format!("frame_{:04}.csv", frames.len());
             field.save(a.out.join(&file))?;
-            let max_un = field.u_n().iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            frames.push(FrameEntry { time_s: time, file, max_abs_u_n_m: max_un });
+            frames.push(FrameEntry { time_s: time, file, max_abs_u_n_m: field.max_abs() });
             next_frame += frame_every;
         }
-        if step == total_steps {
+        if sim.steps() == total_steps {
             break;
         }
-        forces.copy_from_slice(&constant);
-        if let (Some(w), Some(p)) = (&wind, &patterns) {
-            // Force held over the step: sampled at the step's midpoint.
-            add_wind_forces(w, p, time + 0.5 * dt, &mut forces);
-        }
-        dynamics.step(&forces);
+        sim.step();
     }
     let index = SimulationIndex {
         format: "selvedge-simulation/1",
         fps: a.fps,
         seconds: a.seconds,
         step_s: dt,
-        modes: basis.len(),
-        wind: a.wind.clone(),
-        frequencies_hz: basis.frequencies_hz(),
+        modes: sim.basis().len(),
+        wind: a.wind.map(WindArg::name),
+        frequencies_hz: sim.basis().frequencies_hz(),
         frames,
     };
     let path = a.out.join("index.json");
@@ -391,9 +382,8 @@ fn simulate(a: SimulateArgs) -> Result<()> {
 }
 
 fn fit_sheet(a: FitSheetArgs) -> Result<()> {
-    use selvedge_core::field::FieldBatch;
-    use selvedge_core::physics::fit::{fit_sheet as fit, SheetFitOptions};
-    use selvedge_types::scene::{BoundarySpec, EdgeCondition, MaterialSpec, PrestressSpec, SCENE_FORMAT};
+    use selvedge_core::sheet_fit::{fit_sheet as fit, SheetFitOptions};
+    use selvedge_types::scene::{BoundarySpec, MaterialSpec, PrestressSpec, SCENE_FORMAT};
     let model = selvedge_core::checkpoint::load(&a.model)?;
     let facing = match &a.data {
         Some(d) => {
@@ -404,46 +394,18 @@ fn fit_sheet(a: FitSheetArgs) -> Result<()> {
         }
         None => None,
     };
-    let density = |pts: &[glam::Vec3]| -> Vec<f32> {
-        let mut out = vec![0.0; pts.len()];
-        let mut batch = FieldBatch::default();
-        let inside: Vec<usize> = (0..pts.len()).filter(|&i| model.aabb.contains(pts[i])).collect();
-        for chunk in inside.chunks(4096) {
-            batch.clear();
-            for &i in chunk {
-                batch.positions.push(model.cube.to_unit(pts[i]));
-                batch.dirs.push([0.0, 0.0, 1.0]);
-            }
-            model.field.forward_density(&mut batch);
-            for (k, &i) in chunk.iter().enumerate() {
-                out[i] = batch.sigma[k];
-            }
-        }
-        out
-    };
+    let density = |pts: &[glam::Vec3]| model.density_at(pts);
     let opts = SheetFitOptions { threshold: a.threshold, ..Default::default() };
     let fitted = fit(&density, &model.aabb, facing, opts)?;
     let mut boundary = BoundarySpec::default();
-    let pinned = match a.pinned.as_str() {
-        "none" => false,
-        "s_min" => {
-            boundary.s_min = EdgeCondition::Pinned;
-            true
-        }
-        "s_max" => {
-            boundary.s_max = EdgeCondition::Pinned;
-            true
-        }
-        "t_min" => {
-            boundary.t_min = EdgeCondition::Pinned;
-            true
-        }
-        "t_max" => {
-            boundary.t_max = EdgeCondition::Pinned;
-            true
-        }
-        other => bail!("--pinned {other:?}: expected s_min, s_max, t_min, t_max or none"),
+    let edge = match a.pinned {
+        PinnedEdge::SMin => Some(&mut boundary.s_min),
+        PinnedEdge::SMax => Some(&mut boundary.s_max),
+        PinnedEdge::TMin => Some(&mut boundary.t_min),
+        PinnedEdge::TMax => Some(&mut boundary.t_max),
+        PinnedEdge::None => None,
     };
+    let pinned = edge.map(|e| *e = EdgeCondition::Pinned).is_some();
     let scene = SceneSpec {
         format: SCENE_FORMAT.to_string(),
         sheet: fitted.sheet.clone(),

@@ -94,7 +94,7 @@ pub fn peak_rss_mib() -> Option<f64> {
 /// The first view of the held-out split (camera and image) for progress PSNR: only that
 /// view is loaded, not the whole split. A dataset without the split has no progress PSNR;
 /// a split that exists but cannot be read is reported, then training goes on without it.
-fn load_holdout(dir: &std::path::Path, split: &str) -> Option<(selvedge_core::Camera, RgbaImage)> {
+fn load_holdout(dir: &std::path::Path, split: &str) -> Option<(selvedge_types::camera::Camera, RgbaImage)> {
     // split_json_path fails exactly when the split's file does not exist.
     selvedge_core::dataset::split_json_path(dir, split).ok()?;
     let loaded = Dataset::load_cameras_only(dir, split)

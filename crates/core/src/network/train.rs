@@ -7,10 +7,10 @@ use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 
 use super::{DeformationNetwork, NetworkConfig, NetworkPoint, Tape};
-use crate::physics::loads::{contact_points, contact_pressure};
-use crate::physics::sheet::Edge;
-use crate::physics::SheetMesh;
-use crate::physics::{LoadCase, PhysicsError, Sheet};
+use selvedge_physics::loads::{contact_points, contact_pressure};
+use selvedge_physics::sheet::Edge;
+use selvedge_physics::SheetMesh;
+use selvedge_physics::{LoadCase, PhysicsError, Sheet};
 use selvedge_types::scene::EdgeCondition;
 
 /// Relative weight of the normal-continuity term.

@@ -6,8 +6,8 @@
 use glam::Vec3;
 use selvedge_types::scene::{DisplacementField, SheetSpec};
 
-use super::PhysicsError;
-use crate::camera::Aabb;
+use selvedge_physics::PhysicsError;
+use selvedge_types::camera::Aabb;
 
 /// How finely to look.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,5 +1,10 @@
-//! Physics of the fabric (DESIGN §4): a thin linear-elastic sheet with bending,
-//! membrane stiffness and prestress, ρ_A ü + c u̇ + K u = f, on its mid-surface.
+//! selvedge-physics: the fabric as a thin linear-elastic sheet with bending, membrane
+//! stiffness and prestress, ρ_A ü + c u̇ + K u = f, on its mid-surface (DESIGN §4).
+//!
+//! It knows the sheet and its loads, not the radiance field: it depends on
+//! `selvedge-types` only and must not depend on `selvedge-core`, `selvedge-display` or
+//! `selvedge-perception`. What it hands on is plain data (`DisplacementField`,
+//! `DeformationState`).
 //!
 //! - [`material`]: E, ν, ρ_A, h → Lamé constants, membrane stiffness, bending rigidity.
 //! - [`sheet`]: the sheet from `scene.toml`: extent, edges, rest prestress.
@@ -11,16 +16,16 @@
 //! - [`modes`]: the lowest natural modes ([`ModalBasis`]).
 //! - [`dynamics`]: exact per-step modal integration ([`ModalDynamics`]).
 //! - [`wind`]: the gallery-breeze gust model.
+//! - [`simulate`]: the 1 kHz stepping loop ([`Simulation`]) yielding `DeformationState`s.
 
 pub mod assembly;
 pub mod dynamics;
-pub mod fit;
 pub mod loads;
 pub mod material;
 pub mod mesh;
 pub mod modes;
-pub mod network;
 pub mod sheet;
+pub mod simulate;
 pub mod solver;
 pub mod sparse;
 pub mod wind;
@@ -30,11 +35,12 @@ mod tests;
 
 pub use dynamics::{ModalDynamics, OscillatorStep};
 pub use loads::{LoadCase, PointLoad};
-pub use material::Material;
+pub use material::{builtin_materials, Material};
 pub use mesh::SheetMesh;
 pub use modes::ModalBasis;
 pub use sheet::{Prestress, Sheet};
-pub use solver::{mesh_for_load, SheetDisplacement, SheetSolver, DEFAULT_MESH};
+pub use simulate::{Simulation, SimulationConfig};
+pub use solver::{mesh_for_load, solve_static, SheetDisplacement, SheetSolver, StaticSolution, DEFAULT_MESH};
 pub use wind::{Wind, WindLevel};
 
 use selvedge_types::scene::SceneError;

@@ -1,5 +1,5 @@
 use super::*;
-use crate::physics::{LoadCase, Material, PointLoad, Prestress, SheetMesh, SheetSolver};
+use selvedge_physics::{LoadCase, Material, PointLoad, Prestress, SheetMesh, SheetSolver};
 use selvedge_types::materials::MaterialValues;
 use selvedge_types::scene::BoundarySpec;
 

@@ -2,7 +2,7 @@
 //! matrices with OpenGL axes (the camera looks down −z, y up), pixel (i, j) sampled at its
 //! centre, image rows counted from the top.
 
-use glam::Vec3;
+use glam::{Mat3, Vec3};
 
 /// A ray with unit direction; distances along it are in world units.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -99,6 +99,59 @@ impl Camera {
     }
 }
 
+impl Camera {
+    /// The world → image map of this camera, set up once for many points; `None` when
+    /// the camera-to-world rotation is singular.
+    pub fn projection(&self) -> Option<Projection> {
+        let m = &self.c2w;
+        let c2w = Mat3::from_cols(
+            Vec3::new(m[0][0], m[1][0], m[2][0]),
+            Vec3::new(m[0][1], m[1][1], m[2][1]),
+            Vec3::new(m[0][2], m[1][2], m[2][2]),
+        );
+        let w2c = c2w.inverse();
+        w2c.is_finite().then_some(Projection { w2c, centre: self.position(), cam: *self })
+    }
+
+    /// Continuous pixel coordinates of world point `x` and its distance from the camera
+    /// centre; `None` behind the camera. For many points use [`Camera::projection`].
+    pub fn project(&self, x: Vec3) -> Option<([f32; 2], f32)> {
+        self.projection()?.project(x)
+    }
+}
+
+/// World → image of one camera (the inverse of [`Camera::ray_through`]): continuous
+/// pixel coordinates from the top-left corner, and the distance from the camera centre.
+#[derive(Debug, Clone, Copy)]
+pub struct Projection {
+    w2c: Mat3,
+    centre: Vec3,
+    cam: Camera,
+}
+
+impl Projection {
+    /// Pixel coordinates (pixel (i, j)'s centre is (i + 0.5, j + 0.5)) and distance of
+    /// `x`; `None` for points on or behind the camera plane and for non-finite input.
+    #[inline]
+    pub fn project(&self, x: Vec3) -> Option<([f32; 2], f32)> {
+        let d = self.w2c * (x - self.centre);
+        let z = -d.z;
+        let in_front = z > 1e-9; // false for NaN too
+        if !in_front {
+            return None;
+        }
+        let px = self.cam.cx + self.cam.fx * d.x / z;
+        let py = self.cam.cy - self.cam.fy * d.y / z;
+        let dist = (x - self.centre).length();
+        (px.is_finite() && py.is_finite() && dist.is_finite()).then_some(([px, py], dist))
+    }
+
+    /// The camera this projection belongs to.
+    pub fn camera(&self) -> &Camera {
+        &self.cam
+    }
+}
+
 /// An axis-aligned box: the scene volume the field is defined in.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Aabb {
@@ -170,6 +223,19 @@ mod tests {
         assert!(cam.pixel_ray(2, 0).dir.y > 0.0);
         assert!(cam.pixel_ray(0, 2).dir.x < 0.0);
         assert_eq!(cam.position(), Vec3::new(0.0, 0.0, 2.0));
+    }
+
+    #[test]
+    fn projection_inverts_the_pixel_ray() {
+        let cam = Camera::look_at(Vec3::new(0.3, -0.2, 2.0), Vec3::ZERO, Vec3::Y, 0.9, 64, 48);
+        for (px, py) in [(0.5, 0.5), (31.25, 20.0), (63.5, 47.5)] {
+            let r = cam.ray_through(px, py);
+            let ([x, y], dist) = cam.project(r.at(1.7)).expect("in front");
+            assert!((x - px).abs() < 1e-3 && (y - py).abs() < 1e-3, "({x}, {y}) vs ({px}, {py})");
+            assert!((dist - 1.7).abs() < 1e-4);
+        }
+        assert!(cam.project(cam.position() - 1.0 * cam.forward()).is_none(), "behind");
+        assert!(cam.project(Vec3::NAN).is_none());
     }
 
     #[test]

@@ -27,13 +27,3 @@ pub use generator::{
 pub use recording::{
     DeviceInfo, OtherLine, RecordedEvent, Recording, RecordingError, RecordingLine, RecordingLines, SerialHeader,
 };
-
-#[cfg(test)]
-mod tests {
-    /// DESIGN §1: the perception side (and its mocks) never depends on the core.
-    #[test]
-    fn does_not_depend_on_core() {
-        let manifest = include_str!("../Cargo.toml");
-        assert!(!manifest.contains("selvedge-core"), "selvedge-mock must not depend on selvedge-core");
-    }
-}

@@ -26,7 +26,7 @@ use encoding::{LevelTap, SplineGridEncoding};
 use jet::Jet;
 use rand::{Rng, SeedableRng};
 
-use super::Sheet;
+use selvedge_physics::Sheet;
 use selvedge_types::scene::EdgeCondition;
 
 /// Outputs: w, M_ss, M_tt, M_st (scaled).

@@ -1,9 +1,19 @@
 //! Linear elastic material of a thin sheet: Lamé constants (eq. 2), plane-stress
 //! membrane stiffness and bending rigidity, derived from validated values.
 
-use selvedge_types::materials::MaterialValues;
+use selvedge_types::materials::{MaterialLibrary, MaterialValues};
+use selvedge_types::scene::SceneError;
 
 use super::PhysicsError;
+
+/// The presets Selvedge ships (silk, cotton, linen, wool), each value with its source.
+pub const BUILTIN_MATERIALS_TOML: &str = include_str!("../materials.toml");
+
+/// The shipped presets, parsed; a scene's `material.preset` resolves against these
+/// unless the user gives a presets file of their own.
+pub fn builtin_materials() -> Result<MaterialLibrary, SceneError> {
+    MaterialLibrary::from_toml_str(BUILTIN_MATERIALS_TOML, "selvedge-physics/materials.toml")
+}
 
 /// A validated sheet material with its derived constants.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -49,6 +49,61 @@ pub fn mesh_for_load(sheet: &Sheet, n: usize, load: &LoadCase) -> SheetMesh {
     }
 }
 
+/// A static solve with what a report of it needs.
+#[derive(Debug, Clone)]
+pub struct StaticSolution {
+    /// The displacement (already multiplied by `load_scale`).
+    pub displacement: SheetDisplacement,
+    /// Largest |u_n|, metres.
+    pub max_abs_u_n_m: f64,
+    /// Where, material coordinates (s, t), metres.
+    pub at_m: [f64; 2],
+    /// Factor the loads were scaled by (1 unless a depth was asked for).
+    pub load_scale: f64,
+    /// Free unknowns of the discretisation.
+    pub equations: usize,
+    /// Elements (s, t) of the mesh the solve used.
+    pub mesh_cells: [usize; 2],
+}
+
+/// Solves `sheet` under `load` on `n` elements along the longer side, graded around the
+/// point forces ([`mesh_for_load`]). With `depth_m`, every load is scaled so that the
+/// largest |u_n| is that many metres (linear theory: "press it 6 cm deep").
+pub fn solve_static(
+    sheet: Sheet,
+    n: usize,
+    load: &LoadCase,
+    depth_m: Option<f64>,
+) -> Result<StaticSolution, PhysicsError> {
+    let mesh = mesh_for_load(&sheet, n, load);
+    let solver = SheetSolver::new(sheet, mesh)?;
+    let mut displacement = solver.solve(load)?;
+    let points: Vec<[f64; 2]> = load.points.iter().map(|p| p.at).collect();
+    let (mut max, at) = displacement.max_abs_normal(&points);
+    let mut load_scale = 1.0;
+    if let Some(depth) = depth_m {
+        if !(depth.is_finite() && depth > 0.0) {
+            return Err(PhysicsError::Unsupported(format!("a press depth must be positive (found {depth} m)")));
+        }
+        if max == 0.0 {
+            return Err(PhysicsError::Unsupported(
+                "the load does not move the sheet out of its plane, so it cannot be scaled to a depth".into(),
+            ));
+        }
+        load_scale = depth / max;
+        displacement = displacement.scaled(load_scale);
+        max = depth;
+    }
+    Ok(StaticSolution {
+        displacement,
+        max_abs_u_n_m: max,
+        at_m: at,
+        load_scale,
+        equations: solver.equations(),
+        mesh_cells: solver.mesh().cells,
+    })
+}
+
 /// Static and modal analysis of one sheet on one mesh.
 #[derive(Debug)]
 pub struct SheetSolver {

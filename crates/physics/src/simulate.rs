@@ -1,0 +1,259 @@
+//! The 1 kHz stepping loop: modal dynamics driven by a constant load and an optional
+//! gust model, read out as [`DeformationState`]s with the region that moved since the
+//! last one (DESIGN §2, §7). The `physics simulate` command and the station both run it.
+
+use selvedge_types::scene::DisplacementField;
+use selvedge_types::{DeformationState, MaterialRegion, SheetChange, Timestamp};
+
+use crate::dynamics::ModalDynamics;
+use crate::loads::LoadCase;
+use crate::modes::ModalBasis;
+use crate::solver::SheetSolver;
+use crate::wind::{add_wind_forces, Wind};
+use crate::PhysicsError;
+
+/// The physics rate of the station: one step every millisecond.
+pub const STEP_S: f64 = 1e-3;
+
+/// Default threshold below which a node's displacement change is not "dirty": 10 µm, far
+/// below a pixel's footprint on the fabric (~2 mm at 512²) and far above f64 rounding.
+pub const DIRTY_EPSILON_M: f64 = 1e-5;
+
+/// How a [`Simulation`] is set up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimulationConfig {
+    /// Modes kept in the modal basis.
+    pub modes: usize,
+    /// Step, seconds ([`STEP_S`] at the station).
+    pub step_s: f64,
+    /// A node whose displacement moved by more than this (metres, Euclidean) since the
+    /// last published state marks the region around it dirty.
+    pub dirty_epsilon_m: f64,
+}
+
+impl Default for SimulationConfig {
+    fn default() -> Self {
+        SimulationConfig { modes: 64, step_s: STEP_S, dirty_epsilon_m: DIRTY_EPSILON_M }
+    }
+}
+
+/// The sheet in motion: modal oscillators advanced one fixed step at a time under a
+/// constant load plus wind, and the displacement field read out on demand.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    basis: ModalBasis,
+    dynamics: ModalDynamics,
+    constant: Vec<f64>,
+    wind: Option<(Wind, Vec<[f64; 3]>)>,
+    forces: Vec<f64>,
+    steps: u64,
+    field: DisplacementField,
+    published: Option<DisplacementField>,
+    epsilon: f64,
+}
+
+impl Simulation {
+    /// The sheet of `solver` at rest, with `config.modes` modes.
+    pub fn new(solver: &SheetSolver, config: &SimulationConfig) -> Result<Self, PhysicsError> {
+        if config.modes == 0 {
+            return Err(PhysicsError::Unsupported("a simulation needs at least one mode".into()));
+        }
+        if !(config.dirty_epsilon_m.is_finite() && config.dirty_epsilon_m >= 0.0) {
+            return Err(PhysicsError::Numerical(format!(
+                "dirty threshold must be finite and >= 0 (found {})",
+                config.dirty_epsilon_m
+            )));
+        }
+        let basis = ModalBasis::compute(solver, config.modes)?;
+        let dynamics = ModalDynamics::new(&basis, config.step_s)?;
+        let [ni, nj] = basis.mesh().nodes();
+        let size = basis.mesh().size;
+        let field = DisplacementField::zeros(ni, nj, size[0], size[1])?;
+        let n = basis.len();
+        Ok(Simulation {
+            basis,
+            dynamics,
+            constant: vec![0.0; n],
+            wind: None,
+            forces: vec![0.0; n],
+            steps: 0,
+            field,
+            published: None,
+            epsilon: config.dirty_epsilon_m,
+        })
+    }
+
+    /// Holds `load` on the sheet from now on (replacing the previous constant load).
+    pub fn set_constant_load(&mut self, load: &LoadCase) {
+        self.basis.modal_forces(load, &mut self.constant);
+    }
+
+    /// Blows `wind` on the sheet from now on (`None`: still air).
+    pub fn set_wind(&mut self, wind: Option<Wind>) {
+        self.wind = wind.map(|w| {
+            let patterns = w.modal_patterns(&self.basis);
+            (w, patterns)
+        });
+    }
+
+    /// The modal basis the motion is expressed in.
+    pub fn basis(&self) -> &ModalBasis {
+        &self.basis
+    }
+
+    /// The oscillators' state.
+    pub fn dynamics(&self) -> &ModalDynamics {
+        &self.dynamics
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Simulated time, seconds since the start.
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * self.dynamics.dt()
+    }
+
+    /// Advances one step; the wind's force is held over the step at its midpoint value.
+    pub fn step(&mut self) {
+        self.forces.copy_from_slice(&self.constant);
+        if let Some((w, p)) = &self.wind {
+            add_wind_forces(w, p, self.time_s() + 0.5 * self.dynamics.dt(), &mut self.forces);
+        }
+        self.dynamics.step(&self.forces);
+        self.steps += 1;
+    }
+
+    /// The displacement now (on the modal mesh's nodes), without publishing it.
+    pub fn displacement(&mut self) -> Result<&DisplacementField, PhysicsError> {
+        self.dynamics.displacement_into(&self.basis, &mut self.field)?;
+        Ok(&self.field)
+    }
+
+    /// The state now, stamped with the simulated time, and with the region whose
+    /// displacement moved by more than the dirty threshold since the last state this
+    /// returned (the whole sheet the first time).
+    pub fn state(&mut self) -> Result<DeformationState, PhysicsError> {
+        self.dynamics.displacement_into(&self.basis, &mut self.field)?;
+        let dirty = match &self.published {
+            None => SheetChange::Everywhere,
+            Some(old) => changed_region(old, &self.field, self.epsilon),
+        };
+        self.published = Some(self.field.clone());
+        Ok(DeformationState { time: Timestamp::from_secs_f64(self.time_s()), displacement: self.field.clone(), dirty })
+    }
+}
+
+/// The material rectangle covering every node of `new` that moved by more than
+/// `epsilon` from `old` (same grid), widened by one node spacing each way because the
+/// field is bilinear between nodes; non-finite changes count as moved.
+pub fn changed_region(old: &DisplacementField, new: &DisplacementField, epsilon: f64) -> SheetChange {
+    if old.nx() != new.nx() || old.ny() != new.ny() {
+        return SheetChange::Everywhere;
+    }
+    let (nx, ny) = (new.nx(), new.ny());
+    let mut bounds: Option<[usize; 4]> = None;
+    for j in 0..ny {
+        for i in 0..nx {
+            let (a, b) = (old.node(i, j), new.node(i, j));
+            let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+            if d > epsilon || !d.is_finite() {
+                let r = bounds.get_or_insert([i, i, j, j]);
+                *r = [r[0].min(i), r[1].max(i), r[2].min(j), r[3].max(j)];
+            }
+        }
+    }
+    match bounds {
+        None => SheetChange::Nowhere,
+        Some([i0, i1, j0, j1]) => SheetChange::Within(MaterialRegion {
+            s_min: new.node_s(i0.saturating_sub(1)),
+            s_max: new.node_s((i1 + 1).min(nx - 1)),
+            t_min: new.node_t(j0.saturating_sub(1)),
+            t_max: new.node_t((j1 + 1).min(ny - 1)),
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Material, PointLoad, Prestress, Sheet, SheetMesh};
+    use selvedge_types::materials::MaterialValues;
+    use selvedge_types::scene::{BoundarySpec, EdgeCondition};
+
+    /// A 0.6 × 0.8 m silk-like sheet pinned along its top edge, on a coarse mesh.
+    fn press_solver() -> SheetSolver {
+        let values = MaterialValues {
+            young_modulus_pa: 1e8,
+            poisson_ratio: 0.3,
+            areal_density_kg_m2: 0.06,
+            thickness_m: 2e-4,
+            bending_rigidity_n_m: Some(1e-5),
+            damping_ratio: 0.05,
+        };
+        let material = Material::new(values).unwrap_or_else(|e| panic!("{e}"));
+        let boundary = BoundarySpec { t_max: EdgeCondition::Pinned, ..Default::default() };
+        let mut sheet = Sheet { size: [0.6, 0.8], boundary, material, prestress: Prestress::NONE };
+        sheet.prestress = sheet.gravity_prestress([0.0, 0.0], [0.0, -9.81]);
+        let mesh = SheetMesh::with_long_side(10, sheet.size);
+        SheetSolver::new(sheet, mesh).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn a_press_rings_and_the_dirty_region_follows_it() {
+        let solver = press_solver();
+        let config = SimulationConfig { modes: 12, ..Default::default() };
+        let mut sim = Simulation::new(&solver, &config).unwrap_or_else(|e| panic!("{e}"));
+        let first = sim.state().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(first.dirty, SheetChange::Everywhere);
+        assert_eq!(first.displacement.max_abs(), 0.0);
+        // At rest with no load nothing moves: the next state is clean.
+        sim.step();
+        assert_eq!(sim.state().unwrap_or_else(|e| panic!("{e}")).dirty, SheetChange::Nowhere);
+        let size = solver.sheet().size;
+        let at = [0.5 * size[0], 0.5 * size[1]];
+        let load =
+            LoadCase { points: vec![PointLoad { at, force: [0.0, 0.0, -1.0], radius: 0.02 }], ..Default::default() };
+        sim.set_constant_load(&load);
+        for _ in 0..20 {
+            sim.step();
+        }
+        let pressed = sim.state().unwrap_or_else(|e| panic!("{e}"));
+        assert!(pressed.displacement.max_abs() > 0.0);
+        assert!((pressed.time.as_secs_f64() - 0.021).abs() < 1e-9, "{:?}", pressed.time);
+        match pressed.dirty {
+            SheetChange::Within(r) => assert!(r.contains(0.5 * size[0], 0.5 * size[1]), "{r:?}"),
+            other => panic!("expected a dirty region, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn changed_region_pads_by_a_node_and_flags_non_finite() {
+        let old = DisplacementField::zeros(5, 4, 1.0, 0.6).unwrap_or_else(|e| panic!("{e}"));
+        let mut new = old.clone();
+        assert_eq!(changed_region(&old, &new, 1e-5), SheetChange::Nowhere);
+        new.set_node(2, 1, [0.0, 0.0, 2e-5]);
+        let want = MaterialRegion { s_min: 0.25, s_max: 0.75, t_min: 0.0, t_max: 0.4 };
+        match changed_region(&old, &new, 1e-5) {
+            SheetChange::Within(r) => {
+                for (a, b) in
+                    [(r.s_min, want.s_min), (r.s_max, want.s_max), (r.t_min, want.t_min), (r.t_max, want.t_max)]
+                {
+                    assert!((a - b).abs() < 1e-12, "{r:?} vs {want:?}");
+                }
+            }
+            other => panic!("{other:?}"),
+        }
+        // Below the threshold: clean.
+        assert_eq!(changed_region(&old, &new, 1e-4), SheetChange::Nowhere);
+        new.set_node(4, 3, [f64::NAN, 0.0, 0.0]);
+        match changed_region(&old, &new, 1e-4) {
+            SheetChange::Within(r) => assert!(r.contains(1.0, 0.6) && !r.contains(0.5, 0.1), "{r:?}"),
+            other => panic!("{other:?}"),
+        }
+        let other_grid = DisplacementField::zeros(3, 3, 1.0, 0.6).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(changed_region(&old, &other_grid, 1e-5), SheetChange::Everywhere);
+    }
+}
