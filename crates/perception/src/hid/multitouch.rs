@@ -174,8 +174,9 @@ pub struct MultitouchLayout {
 
 impl MultitouchLayout {
     /// The multitouch input reports of `desc`: input fields inside a touch screen or touch
-    /// pad application that carry contact usages. Slots are the finger collections (or,
-    /// in descriptors without them, runs in which no contact usage repeats).
+    /// pad application that carry contact usages. Slots are the finger collections, in
+    /// which the first element of each usage counts (or, in descriptors without them,
+    /// runs in which no contact usage repeats).
     pub fn from_descriptor(desc: &ReportDescriptor) -> Self {
         let mut reports: Vec<TouchReportLayout> = Vec::new();
         for (fi, f) in desc.fields.iter().enumerate() {
@@ -212,18 +213,19 @@ impl MultitouchLayout {
                         r.scan_time.get_or_insert(er);
                     }
                     _ => {
-                        let finger = finger_collection(desc, f.collection);
-                        // A new slot when the finger collection changes, or (no finger
-                        // collections) when the current slot already has this usage.
+                        let finger = contact_collection(desc, f.collection);
+                        // A new slot when the contact collection changes; without contact
+                        // collections, when the current slot already has this usage.
+                        // Within one collection the first element of a usage wins: the
+                        // HID spec repeats a main item's last usage over its remaining
+                        // elements (Elan's X and Y with Report Count 2), and Linux's
+                        // hid-multitouch keeps the first.
                         let new_slot = match r.slots.last_mut() {
                             None => true,
-                            Some(last) => {
-                                let last_finger = slot_finger(desc, last);
-                                match (finger, last_finger) {
-                                    (Some(a), Some(b)) => a != b,
-                                    _ => last.slot_mut(u).is_some_and(|s| s.is_some()),
-                                }
-                            }
+                            Some(last) => match (finger, slot_collection(desc, last)) {
+                                (Some(a), Some(b)) => a != b,
+                                _ => last.slot_mut(u).is_some_and(|s| s.is_some()),
+                            },
                         };
                         let mut fresh = SlotLayout::default();
                         if fresh.slot_mut(u).is_none() {
@@ -233,8 +235,6 @@ impl MultitouchLayout {
                             r.slots.push(std::mem::take(&mut fresh));
                         }
                         if let Some(slot) = r.slots.last_mut().and_then(|s| s.slot_mut(u)) {
-                            // The first element of a usage in a slot wins (some devices
-                            // send X twice).
                             slot.get_or_insert(er);
                         }
                     }
@@ -285,21 +285,30 @@ impl MultitouchLayout {
     }
 }
 
-fn finger_collection(desc: &ReportDescriptor, mut c: Option<usize>) -> Option<usize> {
+/// The collection that holds one contact's fields: the nearest Finger collection around
+/// collection `c`, else the outermost collection below the touch application (devices
+/// such as Elan's 04f3:0732 name only the first finger collection's usage), else `None`
+/// for fields directly in the application.
+fn contact_collection(desc: &ReportDescriptor, mut c: Option<usize>) -> Option<usize> {
+    let mut outermost = None;
     while let Some(i) = c {
         let col = desc.collections.get(i)?;
         if col.usage == usage::FINGER {
             return Some(i);
         }
+        if col.kind == 1 {
+            break;
+        }
+        outermost = Some(i);
         c = col.parent;
     }
-    None
+    outermost
 }
 
-fn slot_finger(desc: &ReportDescriptor, s: &SlotLayout) -> Option<usize> {
+fn slot_collection(desc: &ReportDescriptor, s: &SlotLayout) -> Option<usize> {
     let any = [s.tip, s.id, s.x, s.y, s.in_range, s.confidence, s.pressure, s.width, s.height]
         .into_iter()
         .flatten()
         .next()?;
-    finger_collection(desc, desc.fields.get(any.field)?.collection)
+    contact_collection(desc, desc.fields.get(any.field)?.collection)
 }
