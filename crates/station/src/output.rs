@@ -1,4 +1,4 @@
-//! Shared command-line helpers: background colours and JSON printing.
+//! Shared command-line helpers: background colours, JSON printing, score tables.
 
 use anyhow::{bail, Result};
 
@@ -50,4 +50,12 @@ mod tests {
         let e = parse_background("red").err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("red"));
     }
+}
+
+/// Prints an evaluation as a table: one line per view, then the means.
+pub fn print_eval(report: &selvedge_core::metrics::EvalReport) {
+    for v in &report.views {
+        println!("{:<24} PSNR {:6.2} dB  SSIM {:.4}", v.name, v.psnr_db, v.ssim);
+    }
+    println!("mean over {} views: PSNR {:.2} dB, SSIM {:.4}", report.views.len(), report.psnr_db, report.ssim);
 }

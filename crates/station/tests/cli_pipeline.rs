@@ -101,3 +101,50 @@ fn one_euro_filter_streams_csv() {
     let second: f64 = lines[2].rsplit(',').next().and_then(|v| v.parse().ok()).expect("number");
     assert!(second > 1.0 && second < 1.5, "{second}");
 }
+
+/// `eval --gt DIR --pred DIR` on the shared metric pairs (`NAME_a.png` as ground truth,
+/// `NAME_b.png` as prediction, copied under one name into two folders) gives
+/// scikit-image's PSNR to 0.01 dB and SSIM to 1e-4 for every pair, per view in the JSON.
+#[test]
+fn eval_of_two_folders_matches_the_reference_metrics() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/metrics");
+    let reference: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(fixtures.join("reference.json"))
+            .unwrap_or_else(|e| panic!("{e} (the shared fixtures must sit beside the checkout)")),
+    )
+    .expect("reference JSON");
+    let pairs = reference["pairs"].as_array().expect("pairs");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (gt, pred) = (dir.path().join("gt"), dir.path().join("pred"));
+    std::fs::create_dir_all(&gt).expect("mkdir");
+    std::fs::create_dir_all(&pred).expect("mkdir");
+    for p in pairs {
+        let name = p["name"].as_str().expect("name");
+        for (key, folder) in [("a", &gt), ("b", &pred)] {
+            let file = p[key].as_str().expect("file");
+            std::fs::copy(fixtures.join(file), folder.join(format!("{name}.png"))).expect("copy");
+        }
+    }
+    let out: serde_json::Value =
+        serde_json::from_str(&selvedge(&["eval", "--gt", s(&gt), "--pred", s(&pred), "--json"])).expect("eval JSON");
+    let views = out["views"].as_array().expect("views");
+    assert_eq!(views.len(), pairs.len());
+    for p in pairs {
+        let name = p["name"].as_str().expect("name");
+        let v = views.iter().find(|v| v["name"] == name).unwrap_or_else(|| panic!("no view {name} in {out}"));
+        let (psnr, ssim) = (v["psnr_db"].as_f64().expect("psnr"), v["ssim"].as_f64().expect("ssim"));
+        let want_ssim = p["ssim"].as_f64().expect("ssim");
+        assert!((ssim - want_ssim).abs() < 1e-4, "{name}: SSIM {ssim} vs {want_ssim}");
+        // Identical images (null in the reference) are capped at 100 dB in reports.
+        let want_psnr = p["psnr_db"].as_f64().unwrap_or(100.0);
+        assert!((psnr - want_psnr).abs() < 0.01, "{name}: PSNR {psnr} vs {want_psnr}");
+    }
+    // A ground truth without its prediction is an error naming the file.
+    std::fs::remove_file(pred.join("blur.png")).expect("rm");
+    let bad = Command::new(env!("CARGO_BIN_EXE_selvedge"))
+        .args(["eval", "--gt", s(&gt), "--pred", s(&pred)])
+        .output()
+        .expect("run selvedge");
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains("blur.png"), "{err}");
+}

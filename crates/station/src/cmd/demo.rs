@@ -3,8 +3,11 @@
 //! sheet solver and score the deformed render against the generator's exact ground
 //! truth of the pressed sheet.
 
+use crate::output::print_eval;
 use anyhow::{Context, Result};
 use clap::Args;
+use selvedge_core::dataset::Dataset;
+use selvedge_core::metrics::evaluate_split;
 use selvedge_physics::{builtin_materials, solve_static, LoadCase, PointLoad, Sheet, SheetMesh, DEFAULT_MESH};
 use selvedge_types::scene::SceneSpec;
 use std::path::{Path, PathBuf};
@@ -37,6 +40,14 @@ fn press_sheet(scene: &Path, at_m: [f64; 2], depth_m: f64, out: &Path) -> Result
     let solution = solve_static(sheet, DEFAULT_MESH, &load, Some(depth_m))
         .with_context(|| format!("pressing the sheet of {}", scene.display()))?;
     solution.displacement.to_field(grid)?.save(out)?;
+    Ok(())
+}
+
+/// Scores `pred` against split `split` of dataset `data` on white and prints the table.
+fn score(data: &Path, split: &str, pred: &Path) -> Result<()> {
+    let dataset =
+        Dataset::load(data, split).with_context(|| format!("loading split {split:?} of {}", data.display()))?;
+    print_eval(&evaluate_split(&dataset, pred, [1.0; 3])?);
     Ok(())
 }
 
@@ -95,13 +106,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         json: false,
     })?;
     eprintln!("[5/6] scoring against the generator's ground truth");
-    super::eval::run(super::eval::EvalArgs {
-        data: scene,
-        split: "test".into(),
-        pred,
-        background: "white".into(),
-        json: false,
-    })?;
+    score(&scene, "test", &pred)?;
     eprintln!("[6/6] rendering the pressed tapestry (--displacement) and scoring it against the pressed ground truth");
     super::render::run(super::render::RenderArgs {
         model,
@@ -112,12 +117,6 @@ pub fn run(a: DemoArgs) -> Result<()> {
         gpu: false,
         json: false,
     })?;
-    super::eval::run(super::eval::EvalArgs {
-        data: pressed,
-        split: "deformed_test".into(),
-        pred: pressed_pred,
-        background: "white".into(),
-        json: false,
-    })?;
+    score(&pressed, "deformed_test", &pressed_pred)?;
     Ok(())
 }

@@ -1,21 +1,27 @@
-//! `selvedge eval`: PSNR and SSIM of rendered views against a split's images.
+//! `selvedge eval`: PSNR and SSIM of rendered views against a split's images, or of two
+//! folders of same-named PNGs.
 
-use crate::output::{parse_background, print_json};
+use crate::output::{parse_background, print_eval, print_json};
 use anyhow::{Context, Result};
 use clap::Args;
 use selvedge_core::dataset::Dataset;
-use selvedge_core::metrics::{evaluate_split, EvalReport};
+use selvedge_core::metrics::{evaluate_folders, evaluate_split, EvalReport};
 use std::path::PathBuf;
 
 /// Arguments of `selvedge eval`.
 #[derive(Args, Debug, Clone)]
+#[command(group = clap::ArgGroup::new("truth").required(true).args(["data", "gt"]))]
 pub struct EvalArgs {
-    /// Dataset folder (with transforms_<split>.json).
+    /// Dataset folder (with transforms_<split>.json) whose split is the ground truth.
     #[arg(long)]
-    pub data: PathBuf,
-    /// Split to score.
+    pub data: Option<PathBuf>,
+    /// Split to score (with --data).
     #[arg(long, default_value = "test")]
     pub split: String,
+    /// Folder of ground-truth PNGs instead of a dataset: each is scored against the
+    /// prediction of the same file name.
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
     /// Folder of predictions, <name>.png per view.
     #[arg(long)]
     pub pred: PathBuf,
@@ -30,16 +36,19 @@ pub struct EvalArgs {
 /// Runs the command and returns the report.
 pub fn run(a: EvalArgs) -> Result<EvalReport> {
     let bg = parse_background(&a.background)?;
-    let data = Dataset::load(&a.data, &a.split)
-        .with_context(|| format!("loading split {:?} of {}", a.split, a.data.display()))?;
-    let report = evaluate_split(&data, &a.pred, bg)?;
+    let report = match (&a.data, &a.gt) {
+        (Some(dir), _) => {
+            let data = Dataset::load(dir, &a.split)
+                .with_context(|| format!("loading split {:?} of {}", a.split, dir.display()))?;
+            evaluate_split(&data, &a.pred, bg)?
+        }
+        (None, Some(gt)) => evaluate_folders(gt, &a.pred, bg)?,
+        (None, None) => anyhow::bail!("give --data DIR (a dataset split) or --gt DIR (a folder of PNGs)"),
+    };
     if a.json {
         print_json(&report)?;
     } else {
-        for v in &report.views {
-            println!("{:<24} PSNR {:6.2} dB  SSIM {:.4}", v.name, v.psnr_db, v.ssim);
-        }
-        println!("mean over {} views: PSNR {:.2} dB, SSIM {:.4}", report.views.len(), report.psnr_db, report.ssim);
+        print_eval(&report);
     }
     Ok(report)
 }

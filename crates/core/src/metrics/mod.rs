@@ -1,19 +1,16 @@
-//! Image-quality metrics as NeRF papers report them: PSNR and SSIM, and the evaluation of a
-//! folder of rendered views against a dataset split (`selvedge eval`, DESIGN §8).
+//! Image-quality metrics as NeRF papers report them: PSNR and SSIM ([`evaluate`] scores
+//! folders of rendered views with them for `selvedge eval`, DESIGN §8).
 //!
 //! SSIM follows Wang et al. 2004 exactly as the common NeRF evaluation code computes it:
 //! an 11×11 Gaussian window (σ = 1.5, normalised), K1 = 0.01, K2 = 0.03, data range 1,
 //! separable 'valid' filtering (only windows entirely inside the image), variances clipped
 //! to ≥ 0 and the covariance to |σ01| ≤ √(σ00·σ11), computed per channel and averaged.
 
-use std::collections::HashMap;
-use std::path::{Path, PathBuf};
-
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
-use crate::dataset::Dataset;
-use crate::rgba::{RgbaError, RgbaImage};
+pub mod evaluate;
+
+pub use evaluate::{evaluate_folders, evaluate_split, score_images, EvalError, EvalReport, ViewScore};
 
 /// Side of the SSIM window in pixels; images must be at least this wide and high.
 pub const SSIM_WINDOW: usize = 11;
@@ -219,145 +216,6 @@ pub fn ssim(a: &[f32], b: &[f32], width: usize, height: usize, channels: usize) 
     Ok(total / (wo * ho * channels) as f64)
 }
 
-/// PSNR and SSIM of one view.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ViewScore {
-    /// The view's name: basename of its `file_path` without extension.
-    pub name: String,
-    /// PSNR in dB, capped at [`PSNR_CAP_DB`] (an exact match would be infinite).
-    pub psnr_db: f64,
-    /// SSIM in [−1, 1].
-    pub ssim: f64,
-}
-
-/// The result of `selvedge eval`, serialised exactly as DESIGN §8 specifies:
-/// `{"psnr_db": mean, "ssim": mean, "views": [{"name", "psnr_db", "ssim"}]}`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EvalReport {
-    /// Mean over views of the (capped) per-view PSNR, in dB.
-    pub psnr_db: f64,
-    /// Mean over views of the per-view SSIM.
-    pub ssim: f64,
-    /// Per-view scores in the split's frame order.
-    pub views: Vec<ViewScore>,
-}
-
-/// Errors from evaluating predictions against a dataset split.
-#[derive(Debug, thiserror::Error)]
-pub enum EvalError {
-    /// A prediction PNG is missing or unreadable.
-    #[error("prediction for view '{name}': {source}")]
-    Prediction {
-        /// The view.
-        name: String,
-        /// The load error (it names the file).
-        source: RgbaError,
-    },
-    /// Prediction and ground truth differ in size.
-    #[error(
-        "{}: prediction is {}×{} but ground truth {} is {}×{}",
-        pred.display(), pred_size.0, pred_size.1, truth.display(), truth_size.0, truth_size.1
-    )]
-    SizeMismatch {
-        /// The prediction file.
-        pred: PathBuf,
-        /// Its (width, height).
-        pred_size: (u32, u32),
-        /// The ground-truth file.
-        truth: PathBuf,
-        /// Its (width, height).
-        truth_size: (u32, u32),
-    },
-    /// Two frames of the split share a name, so they would share one prediction file.
-    #[error("frames {} and {} both have the name '{name}' (predictions are <name>.png)",
-        first.display(), second.display())]
-    DuplicateName {
-        /// The shared name.
-        name: String,
-        /// The first frame's image.
-        first: PathBuf,
-        /// The second frame's image.
-        second: PathBuf,
-    },
-    /// The split has no frames.
-    #[error("split '{split}' of {} has no frames to evaluate", dir.display())]
-    NoViews {
-        /// Dataset folder.
-        dir: PathBuf,
-        /// Split name.
-        split: String,
-    },
-    /// A metric failed on a view (e.g. the image is smaller than the SSIM window).
-    #[error("view '{name}': {source}")]
-    Metric {
-        /// The view.
-        name: String,
-        /// The metric's error.
-        source: MetricError,
-    },
-}
-
-/// PSNR (dB, uncapped) and SSIM of a prediction against a ground truth, both composited
-/// on the same background first. Sizes must match (the caller reports which files).
-pub fn score_images(truth: &RgbaImage, pred: &RgbaImage, background: [f32; 3]) -> Result<(f64, f64), MetricError> {
-    if (truth.width, truth.height) != (pred.width, pred.height) {
-        return Err(MetricError::LengthMismatch { a: truth.data.len(), b: pred.data.len() });
-    }
-    let t = truth.composite(background);
-    let p = pred.composite(background);
-    let psnr_db = psnr(&t, &p)?;
-    let s = ssim(&t, &p, truth.width as usize, truth.height as usize, 3)?;
-    Ok((psnr_db, s))
-}
-
-/// Scores every frame of `dataset` against `pred_dir/<name>.png` (as `selvedge render`
-/// writes them): prediction and ground truth are composited on `background`, then PSNR
-/// and SSIM are computed per view (views in parallel) and averaged. PSNR of an exact
-/// match is stored as [`PSNR_CAP_DB`] so that the report stays valid JSON.
-pub fn evaluate_split(dataset: &Dataset, pred_dir: &Path, background: [f32; 3]) -> Result<EvalReport, EvalError> {
-    if dataset.frames.is_empty() {
-        return Err(EvalError::NoViews { dir: dataset.dir.clone(), split: dataset.split.clone() });
-    }
-    let mut seen: HashMap<&str, &Path> = HashMap::new();
-    for f in &dataset.frames {
-        if let Some(first) = seen.insert(&f.name, &f.image_path) {
-            return Err(EvalError::DuplicateName {
-                name: f.name.clone(),
-                first: first.to_path_buf(),
-                second: f.image_path.clone(),
-            });
-        }
-    }
-    let results: Vec<Result<ViewScore, EvalError>> = dataset
-        .frames
-        .par_iter()
-        .map(|frame| {
-            let pred_path = pred_dir.join(format!("{}.png", frame.name));
-            let pred = RgbaImage::load_png(&pred_path)
-                .map_err(|source| EvalError::Prediction { name: frame.name.clone(), source })?;
-            let truth = &frame.image;
-            if (pred.width, pred.height) != (truth.width, truth.height) {
-                return Err(EvalError::SizeMismatch {
-                    pred: pred_path,
-                    pred_size: (pred.width, pred.height),
-                    truth: frame.image_path.clone(),
-                    truth_size: (truth.width, truth.height),
-                });
-            }
-            let (p, s) = score_images(truth, &pred, background)
-                .map_err(|source| EvalError::Metric { name: frame.name.clone(), source })?;
-            Ok(ViewScore { name: frame.name.clone(), psnr_db: p.min(PSNR_CAP_DB), ssim: s })
-        })
-        .collect();
-    let views = results.into_iter().collect::<Result<Vec<_>, _>>()?;
-    let n = views.len() as f64;
-    Ok(EvalReport {
-        psnr_db: views.iter().map(|v| v.psnr_db).sum::<f64>() / n,
-        ssim: views.iter().map(|v| v.ssim).sum::<f64>() / n,
-        views,
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -493,95 +351,5 @@ mod tests {
         assert!(matches!(e, MetricError::TooSmall { .. }));
         assert!(matches!(ssim(&a, &a, 20, 11, 1), Err(MetricError::Shape { .. })));
         assert!(matches!(ssim(&a, &a[1..], 20, 10, 1), Err(MetricError::LengthMismatch { .. })));
-    }
-
-    /// A one-view-per-image dataset held in memory (ground truth need not be on disk).
-    fn dataset(images: Vec<(&str, RgbaImage)>) -> Dataset {
-        let frames = images
-            .into_iter()
-            .map(|(name, image)| crate::dataset::Frame {
-                name: name.to_string(),
-                image_path: PathBuf::from(format!("gt/{name}.png")),
-                camera: selvedge_types::camera::Camera::from_fov_x(
-                    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 4.0]],
-                    0.7,
-                    image.width,
-                    image.height,
-                ),
-                image,
-            })
-            .collect();
-        Dataset {
-            dir: PathBuf::from("ds"),
-            split: "test".into(),
-            json_path: PathBuf::from("ds/transforms_test.json"),
-            frames,
-            aabb: None,
-            aabb_source: crate::dataset::AabbSource::Undetermined("test".into()),
-        }
-    }
-
-    fn rgba_image(rng: &mut rand_pcg::Pcg64, w: u32, h: u32) -> RgbaImage {
-        RgbaImage::from_raw(w, h, (0..w * h * 4).map(|_| rng.gen::<u8>()).collect()).expect("len")
-    }
-
-    #[test]
-    fn evaluate_split_scores_views_and_caps_exact_matches() {
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
-        let tmp = tempfile::tempdir().expect("tempdir");
-        let a = rgba_image(&mut rng, 16, 12);
-        let b = rgba_image(&mut rng, 16, 12);
-        let ds = dataset(vec![("r_0", a.clone()), ("r_1", b.clone())]);
-        a.save_png(&tmp.path().join("r_0.png")).expect("save");
-        // The second prediction: RGB, composited on white, with a little noise.
-        let bg = [1.0, 1.0, 1.0];
-        let comp: Vec<f32> = b.composite(bg).iter().map(|v| v + 0.05 * (rng.gen::<f32>() - 0.5)).collect();
-        let pred = RgbaImage::from_rgb_f32(16, 12, &comp).expect("len");
-        pred.save_png(&tmp.path().join("r_1.png")).expect("save");
-
-        let r = evaluate_split(&ds, tmp.path(), bg).expect("eval");
-        assert_eq!(r.views.len(), 2);
-        assert_eq!((r.views[0].name.as_str(), r.views[0].psnr_db), ("r_0", PSNR_CAP_DB));
-        assert!((r.views[0].ssim - 1.0).abs() < 1e-12);
-        let (p1, s1) = score_images(&b, &pred, bg).expect("score");
-        assert_eq!((r.views[1].psnr_db, r.views[1].ssim), (p1, s1));
-        assert!(p1 > 25.0 && p1 < 60.0 && s1 < 1.0, "{p1} {s1}");
-        assert!((r.psnr_db - 0.5 * (PSNR_CAP_DB + p1)).abs() < 1e-9);
-        assert!((r.ssim - 0.5 * (1.0 + s1)).abs() < 1e-12);
-        let text = serde_json::to_string(&r).expect("json");
-        assert!(serde_json::from_str::<EvalReport>(&text).is_ok());
-    }
-
-    #[test]
-    fn evaluate_split_errors_name_the_files() {
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
-        let tmp = tempfile::tempdir().expect("tempdir");
-        let ds = dataset(vec![("r_0", rgba_image(&mut rng, 16, 12))]);
-        let e = evaluate_split(&ds, tmp.path(), [0.0; 3]).expect_err("missing").to_string();
-        assert!(e.contains("r_0") && e.contains("r_0.png"), "{e}");
-        rgba_image(&mut rng, 12, 16).save_png(&tmp.path().join("r_0.png")).expect("save");
-        let e = evaluate_split(&ds, tmp.path(), [0.0; 3]).expect_err("size").to_string();
-        assert!(e.contains("12×16") && e.contains("16×12") && e.contains("gt/r_0.png"), "{e}");
-        let small = dataset(vec![("s", rgba_image(&mut rng, 8, 8))]);
-        rgba_image(&mut rng, 8, 8).save_png(&tmp.path().join("s.png")).expect("save");
-        let e = evaluate_split(&small, tmp.path(), [0.0; 3]).expect_err("small").to_string();
-        assert!(e.contains("'s'") && e.contains("11×11"), "{e}");
-        let dup = dataset(vec![("d", rgba_image(&mut rng, 16, 12)), ("d", rgba_image(&mut rng, 16, 12))]);
-        assert!(matches!(evaluate_split(&dup, tmp.path(), [0.0; 3]), Err(EvalError::DuplicateName { .. })));
-        assert!(matches!(evaluate_split(&dataset(vec![]), tmp.path(), [0.0; 3]), Err(EvalError::NoViews { .. })));
-    }
-
-    #[test]
-    fn report_serialises_in_the_design_shape() {
-        let r = EvalReport {
-            psnr_db: 30.0,
-            ssim: 0.9,
-            views: vec![ViewScore { name: "r_0".into(), psnr_db: 30.0, ssim: 0.9 }],
-        };
-        let v: serde_json::Value = serde_json::to_value(&r).expect("json");
-        let want = serde_json::json!({
-            "psnr_db": 30.0, "ssim": 0.9, "views": [{"name": "r_0", "psnr_db": 30.0, "ssim": 0.9}]
-        });
-        assert_eq!(v, want);
     }
 }
