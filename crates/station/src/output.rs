@@ -38,6 +38,14 @@ pub fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
     }
 }
 
+/// Prints an evaluation as a table: one line per view, then the means.
+pub fn print_eval(report: &selvedge_core::metrics::EvalReport) {
+    for v in &report.views {
+        println!("{:<24} PSNR {:6.2} dB  SSIM {:.4}", v.name, v.psnr_db, v.ssim);
+    }
+    println!("mean over {} views: PSNR {:.2} dB, SSIM {:.4}", report.views.len(), report.psnr_db, report.ssim);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -50,12 +58,4 @@ mod tests {
         let e = parse_background("red").err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("red"));
     }
-}
-
-/// Prints an evaluation as a table: one line per view, then the means.
-pub fn print_eval(report: &selvedge_core::metrics::EvalReport) {
-    for v in &report.views {
-        println!("{:<24} PSNR {:6.2} dB  SSIM {:.4}", v.name, v.psnr_db, v.ssim);
-    }
-    println!("mean over {} views: PSNR {:.2} dB, SSIM {:.4}", report.views.len(), report.psnr_db, report.ssim);
 }
