@@ -140,3 +140,136 @@ pub fn add_wind_forces(wind: &Wind, patterns: &[[f64; 3]], time_s: f64, out: &mu
         *o += c[0] * p[0] + c[1] * p[1] + c[2] * p[2];
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Material, Prestress, Sheet, SheetMesh, SheetSolver, Simulation, SimulationConfig};
+    use selvedge_types::materials::MaterialValues;
+    use selvedge_types::scene::{BoundarySpec, EdgeCondition};
+
+    const LEVELS: [WindLevel; 3] = [WindLevel::Low, WindLevel::Medium, WindLevel::High];
+
+    /// U(τ) sampled every `dt` seconds for `seconds`.
+    fn speeds(w: &Wind, seconds: f64, dt: f64) -> Vec<f64> {
+        (0..(seconds / dt) as usize).map(|i| w.speed(i as f64 * dt)).collect()
+    }
+
+    #[test]
+    fn gust_speed_has_the_level_mean_and_turbulence_intensity() {
+        for level in LEVELS {
+            let (u0, intensity) = level.speed_and_intensity();
+            for seed in 0..4 {
+                let u = speeds(&Wind::new(level, 1.0, seed), 2000.0, 0.05);
+                let n = u.len() as f64;
+                let mean = u.iter().sum::<f64>() / n;
+                let std = (u.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+                assert!((mean / u0 - 1.0).abs() < 0.02, "{level:?} seed {seed}: mean {mean} vs {u0}");
+                assert!((std / (u0 * intensity) - 1.0).abs() < 0.1, "{level:?} seed {seed}: std {std}");
+            }
+        }
+    }
+
+    /// Energy of `u` between `lo` and `hi` Hz from its discrete Fourier transform at the
+    /// record's bin frequencies.
+    fn band_energy(u: &[f64], dt: f64, lo: f64, hi: f64) -> f64 {
+        let n = u.len();
+        let mean = u.iter().sum::<f64>() / n as f64;
+        let t = n as f64 * dt;
+        let (k0, k1) = ((lo * t).ceil() as usize, (hi * t).floor() as usize);
+        (k0..=k1)
+            .map(|k| {
+                let w = std::f64::consts::TAU * k as f64 / n as f64;
+                let (mut re, mut im) = (0.0, 0.0);
+                for (i, x) in u.iter().enumerate() {
+                    let (s, c) = (w * i as f64).sin_cos();
+                    re += (x - mean) * c;
+                    im += (x - mean) * s;
+                }
+                2.0 * (re * re + im * im) / (n as f64 * n as f64)
+            })
+            .sum()
+    }
+
+    #[test]
+    fn gust_spectrum_follows_von_karman() {
+        // Band energies of the sampled speed against the integral of the von Kármán
+        // spectrum S(f) ∝ (1 + 70.8 (f L / U₀)²)^(−5/6) over the same bands. The gust is
+        // 24 log-spaced cosines, each standing for its log cell, so the bands are made of
+        // whole cells: eight each, from 0.1 to 0.5 Hz and from 0.5 to 2.5 Hz.
+        let level = WindLevel::Medium;
+        let (u0, _) = level.speed_and_intensity();
+        let s = |f: f64| (1.0 + 70.8 * (f * LENGTH_SCALE_M / u0).powi(2)).powf(-5.0 / 6.0);
+        let integral = |lo: f64, hi: f64| {
+            let m = 4000;
+            (0..m).map(|i| s(lo + (i as f64 + 0.5) * (hi - lo) / m as f64) * (hi - lo) / m as f64).sum::<f64>()
+        };
+        let ratio = 100f64.powf(1.0 / (COMPONENTS as f64 - 1.0));
+        let edge = |cell: i32| 0.03 * ratio.powf(cell as f64 - 0.5);
+        let (dt, seconds) = (0.1, 400.0);
+        let u = speeds(&Wind::new(level, 1.0, 7), seconds, dt);
+        let low = band_energy(&u, dt, edge(6), edge(14));
+        let high = band_energy(&u, dt, edge(14), edge(22));
+        let want = integral(edge(6), edge(14)) / integral(edge(14), edge(22));
+        let got = low / high;
+        eprintln!("low/high band energy {got}, von Kármán {want}");
+        assert!((got / want - 1.0).abs() < 0.1, "low/high band energy {got}, von Kármán {want}");
+        // The inertial range falls off: 5× up in frequency, far less energy.
+        assert!(got > 2.0, "{got}");
+    }
+
+    #[test]
+    fn gusts_are_reproducible_for_a_seed_and_differ_between_seeds() {
+        let a = speeds(&Wind::new(WindLevel::High, 1.0, 3), 30.0, 0.01);
+        assert_eq!(a, speeds(&Wind::new(WindLevel::High, 1.0, 3), 30.0, 0.01));
+        let b = speeds(&Wind::new(WindLevel::High, 1.0, 4), 30.0, 0.01);
+        assert!(a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max) > 0.05);
+    }
+
+    /// The generator's hanging wool tapestry (1.0 × 1.4 m, pinned top edge, gravity
+    /// prestress, ζ = 0.03), the sheet the documented swings refer to.
+    fn tapestry() -> SheetSolver {
+        let values = MaterialValues {
+            young_modulus_pa: 2.0e7,
+            poisson_ratio: 0.3,
+            areal_density_kg_m2: 0.45,
+            thickness_m: 1.5e-3,
+            bending_rigidity_n_m: Some(5.0e-5),
+            damping_ratio: 0.03,
+        };
+        let material = Material::new(values).unwrap_or_else(|e| panic!("{e}"));
+        let boundary = BoundarySpec { t_max: EdgeCondition::Pinned, ..Default::default() };
+        let mut sheet = Sheet { size: [1.0, 1.4], boundary, material, prestress: Prestress::NONE };
+        sheet.prestress = sheet.gravity_prestress([0.0, 0.0], [0.0, -9.81]);
+        SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(24, sheet.size)).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn documented_peak_swings_per_level() {
+        let solver = tapestry();
+        let config = SimulationConfig { modes: 32, ..Default::default() };
+        for (level, documented) in LEVELS.into_iter().zip([0.02, 0.08, 0.20]) {
+            let mut peaks = Vec::new();
+            for seed in 0..4 {
+                let mut sim = Simulation::new(&solver, &config).unwrap_or_else(|e| panic!("{e}"));
+                sim.set_wind(Some(Wind::new(level, 1.0, seed)));
+                let mut peak = 0.0f64;
+                for step in 0..20_000 {
+                    sim.step();
+                    if step % 50 == 49 {
+                        peak = peak.max(sim.displacement().unwrap_or_else(|e| panic!("{e}")).max_abs());
+                    }
+                }
+                peaks.push(peak);
+            }
+            // docs/physics.md: peaks of about 2, 8 and 20 cm over 20 s. The peak of a
+            // random gust history varies by seed (±15 % over these four), so each seed
+            // must land within a factor 1.5 and their mean within 20 %.
+            let mean = peaks.iter().sum::<f64>() / peaks.len() as f64;
+            assert!((mean / documented - 1.0).abs() < 0.2, "{level:?}: mean peak {mean} m vs {documented} m");
+            for p in &peaks {
+                assert!(p / documented > 1.0 / 1.5 && p / documented < 1.5, "{level:?}: peaks {peaks:?}");
+            }
+        }
+    }
+}

@@ -160,31 +160,40 @@ fn modes_and_simulate_follow_their_contracts() {
         assert!((f[i] - exact[i]).abs() < 0.01 * exact[i], "mode {i}: {} vs {}", f[i], exact[i]);
     }
     let load = write(d, "p.toml", "[[point]]\nat_m = [0.5, 0.7]\nforce_n = [0.0, 0.0, 0.1]\n");
-    let out = d.join("sim");
-    let index = ok(&[
-        "physics",
-        "simulate",
-        "--scene",
-        s(&ss),
-        "--wind",
-        "medium",
-        "--load",
-        s(&load),
-        "--seconds",
-        "0.5",
-        "--fps",
-        "20",
-        "--modes",
-        "16",
-        "--out",
-        s(&out),
-        "--json",
-    ]);
+    // 0.5 s at 20 fps with 16 modes; `extra` adds the wind flags. Returns the index and
+    // each frame's largest |u_n|.
+    let simulate = |name: &str, extra: &[&str]| {
+        let out = d.join(name);
+        let mut args = vec!["physics", "simulate", "--scene", s(&ss), "--load", s(&load)];
+        args.extend_from_slice(&["--seconds", "0.5", "--fps", "20", "--modes", "16", "--out", s(&out), "--json"]);
+        args.extend_from_slice(extra);
+        let index = ok(&args);
+        let peaks: Vec<f64> = index["frames"]
+            .as_array()
+            .expect("frames")
+            .iter()
+            .map(|f| f["max_abs_u_n_m"].as_f64().expect("max_abs_u_n_m"))
+            .collect();
+        (index, peaks, out)
+    };
+    let (index, windy, out) = simulate("sim", &["--wind", "medium", "--seed", "0"]);
     let frames = index["frames"].as_array().expect("frames");
     assert_eq!(frames.len(), 11);
     assert!(out.join("index.json").is_file() && out.join("frame_0010.csv").is_file());
     assert_eq!(frames[0]["max_abs_u_n_m"].as_f64(), Some(0.0));
-    assert!(frames[10]["max_abs_u_n_m"].as_f64().is_some_and(|w| w > 0.0 && w.is_finite()));
+    assert!(windy[10] > 0.0 && windy[10].is_finite());
+    // The wind adds motion beyond the constant load.
+    let (_, still, _) = simulate("still", &[]);
+    let largest = still.iter().fold(0.0f64, |m, v| m.max(*v));
+    let change = windy.iter().zip(&still).map(|(w, c)| (w - c).abs()).fold(0.0, f64::max);
+    assert!(largest > 0.0 && change > 0.05 * largest, "wind changes |u_n| by {change} m of {largest} m");
+    // --seed: the same seed gives the same frames, another seed other ones.
+    let (_, again, again_out) = simulate("again", &["--wind", "medium", "--seed", "0"]);
+    assert_eq!(again, windy);
+    let read = |dir: &Path| std::fs::read_to_string(dir.join("frame_0010.csv")).expect("frame");
+    assert_eq!(read(&again_out), read(&out));
+    let (_, other, _) = simulate("other", &["--wind", "medium", "--seed", "1"]);
+    assert!(other.iter().zip(&windy).any(|(a, b)| (a - b).abs() > 1e-3 * largest), "{other:?} vs {windy:?}");
 }
 
 #[test]
