@@ -15,9 +15,10 @@
 
 use std::sync::Arc;
 
-use selvedge_mock::generator::{GestureScript, HidGenerator, HidSession, ImuGenerator, ImuProtocol, ImuSession};
+use selvedge_mock::generator::{GestureScript, HidGenerator, HidSession, ImuGenerator, ImuSession};
 use selvedge_mock::recording::Recording;
 use selvedge_mock::replay::{Replay, ReplaySource};
+use selvedge_perception::device::SerialProtocol;
 use selvedge_perception::device::{DeviceEvent, DeviceId};
 use selvedge_perception::filters::ahrs::tilt_deg;
 use selvedge_perception::pipeline::{PerceptionPipeline, PipelineParams};
@@ -188,7 +189,7 @@ fn main() {
     println!("| digitizer | reports per frame | CPU share of one core | per tick p50 / p99 / max (µs) | position RMS raw / filtered | worst filtered | tilt error after 8 s |");
     println!("|---|---:|---:|---|---|---:|---:|");
     let s = script();
-    let imu = ImuGenerator::new(ImuProtocol::Selvedge).generate(&s).unwrap_or_else(|e| panic!("{e}"));
+    let imu = ImuGenerator::new(SerialProtocol::Selvedge).generate(&s).unwrap_or_else(|e| panic!("{e}"));
     let mut keep = None;
     for (name, path) in [
         ("FlatFrog 25b5:0002 (20 slots, scan time)", "hid-tools/flatfrog_25b5_0002.hid"),

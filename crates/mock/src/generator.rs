@@ -94,6 +94,7 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
+use selvedge_perception::device::SerialProtocol;
 use selvedge_perception::hid::multitouch::{ElementRef, SlotLayout, TouchReportLayout};
 use selvedge_perception::hid::{
     ContactValues, DescriptorError, EncodeError, MultitouchLayout, RangeCheck, ReportDescriptor, TouchReport,
@@ -1265,41 +1266,10 @@ impl HidGenerator {
 // ---------------------------------------------------------------------------------------
 // IMU.
 
-/// Serial framing of the generated IMU capture.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ImuProtocol {
-    /// WitMotion standard protocol: 0x51 accel, 0x52 gyro, 0x53 angle per sample.
-    Witmotion,
-    /// Selvedge framing (docs/serial-framing.md): one type-0x01 IMU frame per sample.
-    Selvedge,
-}
-
-impl ImuProtocol {
-    /// The name in the `# serial` header and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            ImuProtocol::Witmotion => "witmotion",
-            ImuProtocol::Selvedge => "selvedge",
-        }
-    }
-}
-
-impl std::str::FromStr for ImuProtocol {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "witmotion" => Ok(ImuProtocol::Witmotion),
-            "selvedge" => Ok(ImuProtocol::Selvedge),
-            other => Err(format!("unknown IMU protocol {other:?}: expected witmotion or selvedge")),
-        }
-    }
-}
-
 /// Turns the tilt and rest actions of a script into a serial IMU capture.
 #[derive(Debug, Clone)]
 pub struct ImuGenerator {
-    protocol: ImuProtocol,
+    protocol: SerialProtocol,
     baud: u32,
 }
 
@@ -1330,7 +1300,7 @@ pub struct ImuTruthSample {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ImuTruth {
     /// The framing.
-    pub protocol: ImuProtocol,
+    pub protocol: SerialProtocol,
     /// The constant gyro bias added, °/s.
     pub gyro_bias_deg_s: [f64; 3],
     /// One per sample (and per `E:` line), in order.
@@ -1406,7 +1376,7 @@ fn attitude(tilts: &[&Tilt], t: f64) -> (Quat, [f64; 3]) {
 
 impl ImuGenerator {
     /// A generator for `protocol` at 115200 baud.
-    pub fn new(protocol: ImuProtocol) -> Self {
+    pub fn new(protocol: SerialProtocol) -> Self {
         ImuGenerator { protocol, baud: 115_200 }
     }
 
@@ -1465,14 +1435,14 @@ impl ImuGenerator {
             }
             let euler = euler_deg(q);
             let bytes = match self.protocol {
-                ImuProtocol::Witmotion => {
+                SerialProtocol::Witmotion => {
                     let mut b = Vec::with_capacity(33);
                     b.extend(encode_packet(&WitmotionPacket::Accel { g: acc, temperature_c: o.temperature_c }));
                     b.extend(encode_packet(&WitmotionPacket::Gyro { deg_s: gyro, temperature_c: o.temperature_c }));
                     b.extend(encode_packet(&WitmotionPacket::Angle { deg: euler, word: 0 }));
                     b
                 }
-                ImuProtocol::Selvedge => {
+                SerialProtocol::Selvedge => {
                     let data: Vec<u8> = acc.iter().chain(gyro.iter()).flat_map(|&v| (v as f32).to_le_bytes()).collect();
                     let device_us = ((dev * 1e6).round() as u64 % (1u64 << 32)) as u32;
                     encode_frame(0x01, (n % 65_536) as u16, device_us, &data)

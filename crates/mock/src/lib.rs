@@ -21,9 +21,7 @@ pub mod pty;
 pub mod recording;
 pub mod replay;
 
-pub use generator::{
-    GestureScript, HidGenerator, HidSession, HidTruth, ImuGenerator, ImuProtocol, ImuSession, ImuTruth,
-};
+pub use generator::{GestureScript, HidGenerator, HidSession, HidTruth, ImuGenerator, ImuSession, ImuTruth};
 pub use recording::{
     DeviceInfo, OtherLine, RecordedEvent, Recording, RecordingError, RecordingLine, RecordingLines, SerialHeader,
 };

@@ -6,8 +6,9 @@
 
 use std::path::PathBuf;
 
-use selvedge_mock::generator::{GestureScript, HidGenerator, HidSession, ImuGenerator, ImuProtocol};
+use selvedge_mock::generator::{GestureScript, HidGenerator, HidSession, ImuGenerator};
 use selvedge_mock::recording::Recording;
+use selvedge_perception::device::SerialProtocol;
 use selvedge_perception::serial::{SelvedgeDecoder, SelvedgeSample, WitmotionDecoder, WitmotionPacket};
 
 fn descriptor(file: &str) -> Vec<u8> {
@@ -311,7 +312,7 @@ fn a_script_without_touches_is_an_error_for_the_hid_generator() {
     let g = HidGenerator::new(&descriptor("hid-tools/lg_043e_9aa1.hid")).unwrap_or_else(|e| panic!("{e}"));
     let e = g.generate(&script("[[rest]]\nstart_s = 0\nduration_s = 1\n")).err().map(|e| e.to_string());
     assert_eq!(e.as_deref(), Some("test.toml: the script has no touch actions"));
-    let e = ImuGenerator::new(ImuProtocol::Witmotion).generate(&script(THREE_FINGERS)).err().map(|e| e.to_string());
+    let e = ImuGenerator::new(SerialProtocol::Witmotion).generate(&script(THREE_FINGERS)).err().map(|e| e.to_string());
     assert_eq!(e.as_deref(), Some("test.toml: the script has no IMU actions"));
     assert!(HidGenerator::new(&[0x05, 0x01, 0x09, 0x02, 0xa1, 0x01, 0xc0]).is_err());
 }
@@ -358,7 +359,7 @@ fn angle_between(a: [f64; 4], b: [f64; 4]) -> f64 {
 
 #[test]
 fn witmotion_capture_decodes_to_the_truth_and_its_gyro_integrates_to_the_attitude() {
-    let s = ImuGenerator::new(ImuProtocol::Witmotion).generate(&script(TILT)).unwrap_or_else(|e| panic!("{e}"));
+    let s = ImuGenerator::new(SerialProtocol::Witmotion).generate(&script(TILT)).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.recording.serial.as_ref().map(|h| (h.protocol.as_str(), h.baud)), Some(("witmotion", 115_200)));
     let n = s.truth.samples.len();
     assert_eq!(n, 291); // 0 ..= 2.9 s at 100 Hz
@@ -407,8 +408,8 @@ fn witmotion_capture_decodes_to_the_truth_and_its_gyro_integrates_to_the_attitud
 fn selvedge_capture_has_device_microseconds_sequence_numbers_and_bias() {
     let text = TILT.replace("imu_rate_hz = 100", "imu_rate_hz = 200\ndrift_ppm = 30\ngyro_bias_deg_s = [0.5, -0.25, 0.125]\ngyro_noise_deg_s = 0.05\naccel_noise_g = 0.001\njitter_ms = 0.5\nseed = 5");
     let sc = script(&text);
-    let s = ImuGenerator::new(ImuProtocol::Selvedge).generate(&sc).unwrap_or_else(|e| panic!("{e}"));
-    let again = ImuGenerator::new(ImuProtocol::Selvedge).generate(&sc).unwrap_or_else(|e| panic!("{e}"));
+    let s = ImuGenerator::new(SerialProtocol::Selvedge).generate(&sc).unwrap_or_else(|e| panic!("{e}"));
+    let again = ImuGenerator::new(SerialProtocol::Selvedge).generate(&sc).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.recording.to_text(), again.recording.to_text());
     let mut d = SelvedgeDecoder::new();
     let got = d.push(&stream(&s.recording));

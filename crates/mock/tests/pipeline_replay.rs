@@ -2,10 +2,11 @@
 //! framings, replayed through the perception pipeline on a virtual clock, and scored
 //! against the generator's ground truth.
 
-use selvedge_mock::generator::{GestureScript, HidGenerator, HidSession, ImuGenerator, ImuProtocol};
+use selvedge_mock::generator::{GestureScript, HidGenerator, HidSession, ImuGenerator};
 use selvedge_mock::recording::Recording;
 use selvedge_mock::replay::{Replay, ReplaySource};
 use selvedge_perception::device::DeviceId;
+use selvedge_perception::device::SerialProtocol;
 use selvedge_perception::filters::ahrs::tilt_deg;
 use selvedge_perception::pipeline::{PerceptionPipeline, PipelineParams};
 use selvedge_types::{ContactPhase, GestureEvent, InputFrame, VirtualClock};
@@ -281,7 +282,7 @@ duration_s = 1.0
 start_s = 3.0
 duration_s = 3.0
 "#;
-    for protocol in [ImuProtocol::Selvedge, ImuProtocol::Witmotion] {
+    for protocol in [SerialProtocol::Selvedge, SerialProtocol::Witmotion] {
         let s = ImuGenerator::new(protocol).generate(&script(text)).unwrap();
         let (frames, stats) = replay(&[&s.recording]);
         let last = frames.iter().rev().find(|f| f.attitude.is_some() && !f.stale.imu).unwrap();

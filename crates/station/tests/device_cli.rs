@@ -60,36 +60,114 @@ fn imu_decode_of_the_witmotion_log() {
     assert!(!ok && err.contains("bno08x"), "{err}");
 }
 
+/// `imu ahrs` over `csv` with `extra` flags; the output rows (time_s, qw, qx, qy, qz).
+fn ahrs_rows(csv: &std::path::Path, out: &std::path::Path, extra: &[&str]) -> Vec<[f64; 5]> {
+    let mut args = vec!["imu", "ahrs", "--csv", csv.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8")];
+    args.extend_from_slice(extra);
+    let (ok, _, err) = run(&args);
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(out).expect("output");
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("time_s,qw,qx,qy,qz"));
+    lines
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().expect("number")).collect();
+            std::array::from_fn(|k| v[k])
+        })
+        .collect()
+}
+
+/// The x-io log through the CLI gives exactly the library's attitude, row by row, for
+/// both filters, with dt fixed by --rate and with dt from the time column.
 #[test]
-fn imu_ahrs_writes_one_unit_quaternion_per_row() {
+fn imu_ahrs_gives_the_library_attitude_on_the_real_log() {
+    use selvedge_perception::filters::ahrs::{Madgwick, Mahony};
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/imu/fusion_sensor_data.csv");
     assert!(p.is_file(), "{} is missing: the shared fixtures must sit beside the checkout", p.display());
+    let text = std::fs::read_to_string(&p).expect("fixture");
+    let data: Vec<Vec<f64>> =
+        text.lines().skip(1).map(|l| l.split(',').map(|x| x.trim().parse().expect("number")).collect()).collect();
     let dir = tempfile::tempdir().expect("tempdir");
-    for alg in ["madgwick", "mahony"] {
+    for (alg, rate) in [("madgwick", Some(100.0)), ("mahony", Some(100.0)), ("madgwick", None)] {
         let out = dir.path().join(format!("{alg}.csv"));
-        let (ok, _, err) = run(&[
-            "imu",
-            "ahrs",
-            "--csv",
-            p.to_str().expect("utf-8"),
-            "--algorithm",
-            alg,
-            "--rate",
-            "100",
-            "--out",
-            out.to_str().expect("utf-8"),
-        ]);
-        assert!(ok, "{err}");
-        let text = std::fs::read_to_string(&out).expect("output");
-        let mut lines = text.lines();
-        assert_eq!(lines.next(), Some("time_s,qw,qx,qy,qz"));
-        let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|x| x.parse().expect("number")).collect()).collect();
-        assert_eq!(rows.len(), 13514);
-        for r in &rows {
-            let n: f64 = r[1..].iter().map(|x| x * x).sum();
-            assert!((n - 1.0).abs() < 1e-9);
+        let rate_text = rate.map(|r: f64| r.to_string());
+        let mut extra = vec!["--algorithm", alg];
+        if let Some(r) = &rate_text {
+            extra.extend(["--rate", r.as_str()]);
+        }
+        let rows = ahrs_rows(&p, &out, &extra);
+        assert_eq!(rows.len(), data.len());
+        let (mut mg, mut mh) = (Madgwick::new(0.1), Mahony::new(1.0, 0.0));
+        for (i, (r, v)) in rows.iter().zip(&data).enumerate() {
+            let dt = rate.map_or_else(|| if i == 0 { data[1][0] - v[0] } else { v[0] - data[i - 1][0] }, |r| 1.0 / r);
+            let g = [v[1].to_radians(), v[2].to_radians(), v[3].to_radians()];
+            let (a, m) = ([v[4], v[5], v[6]], Some([v[7], v[8], v[9]]));
+            let q = if alg == "madgwick" {
+                mg.update(g, a, m, dt);
+                mg.quaternion()
+            } else {
+                mh.update(g, a, m, dt);
+                mh.quaternion()
+            };
+            assert_eq!(r[0], v[0], "row {i}: time");
+            assert_eq!(&r[1..], &q[..], "{alg} row {i}");
         }
     }
+}
+
+/// Known orientations from synthetic samples: a sensor at rest tilted 30° about x (gravity
+/// seen as (0, sin 30°, cos 30°) g) converges to that tilt; a turn at 90 °/s about the
+/// vertical for 1 s (gyro in degrees per second) turns the heading by 90°, and with
+/// --rate halving the step (timestamps 20 ms apart read at 100 Hz) by 45°.
+#[test]
+fn imu_ahrs_recovers_a_known_tilt_and_turn() {
+    use glam::{DQuat, DVec3};
+    let dir = tempfile::tempdir().expect("tempdir");
+    let write = |name: &str, rows: &[[f64; 7]]| {
+        let mut text = String::from("time_s,gx,gy,gz,ax,ay,az\n");
+        for r in rows {
+            let cells: Vec<String> = r.iter().map(|x| x.to_string()).collect();
+            text.push_str(&cells.join(","));
+            text.push('\n');
+        }
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).expect("write");
+        p
+    };
+    let quat = |r: &[f64; 5]| DQuat::from_xyzw(r[2], r[3], r[4], r[1]);
+    let tilt = 30f64.to_radians();
+    let tilted: Vec<[f64; 7]> =
+        (0..3000).map(|i| [i as f64 * 0.01, 0.0, 0.0, 0.0, 0.0, tilt.sin(), tilt.cos()]).collect();
+    let csv = write("tilt.csv", &tilted);
+    for (alg, gain) in [("madgwick", "0.5"), ("mahony", "2")] {
+        let rows = ahrs_rows(&csv, &dir.path().join("t.csv"), &["--algorithm", alg, "--gain", gain]);
+        let q = quat(&rows[rows.len() - 1]);
+        // q rotates sensor vectors into the z-up world: the measured gravity maps to +z.
+        let up = q * DVec3::new(0.0, tilt.sin(), tilt.cos());
+        assert!(up.angle_between(DVec3::Z).to_degrees() < 0.1, "{alg}: up {up}");
+        let sensor_z = q * DVec3::Z;
+        let seen = sensor_z.angle_between(DVec3::Z).to_degrees();
+        assert!((seen - 30.0).abs() < 0.1, "{alg}: tilt {seen}°");
+    }
+    let turning: Vec<[f64; 7]> = (0..=50).map(|i| [i as f64 * 0.02, 0.0, 0.0, 90.0, 0.0, 0.0, 1.0]).collect();
+    let csv = write("turn.csv", &turning);
+    for (extra, want) in [(&[][..], 90.0), (&["--rate", "100"][..], 45.0)] {
+        let mut args = vec!["--algorithm", "madgwick"];
+        args.extend_from_slice(extra);
+        let rows = ahrs_rows(&csv, &dir.path().join("u.csv"), &args);
+        // 50 steps after the first row (its dt is the next row's spacing, too).
+        let turned = quat(&rows[rows.len() - 1]) * quat(&rows[0]).inverse();
+        let (axis, angle) = turned.to_axis_angle();
+        assert!(axis.z > 0.999, "turned about {axis}");
+        assert!((angle.to_degrees() - want).abs() < 0.5, "{extra:?}: turned {}° not {want}°", angle.to_degrees());
+    }
+    let (ok, _, err) = run(&["imu", "ahrs", "--csv", "x.csv", "--algorithm", "kalman", "--out", "o.csv"]);
+    assert!(!ok && err.contains("kalman"), "{err}");
+}
+
+#[test]
+fn imu_ahrs_names_the_bad_cell() {
+    let dir = tempfile::tempdir().expect("tempdir");
     let bad = dir.path().join("bad.csv");
     std::fs::write(&bad, "t,gx,gy,gz,ax,ay,az\n0,0,0,0,0,0,1\n0.01,0,zero,0,0,0,1\n").expect("write");
     let (ok, _, err) = run(&[

@@ -8,6 +8,7 @@ use clap::{Args, Subcommand};
 use selvedge_mock::recording::Recording;
 use selvedge_perception::serial::WitmotionDecoder;
 
+use super::flags::{AlgorithmFlag, ProtocolFlag};
 use crate::output::print_json;
 
 /// Arguments of `selvedge imu`.
@@ -31,9 +32,9 @@ struct AhrsArgs {
     /// [, mag x y z (uT)] by position.
     #[arg(long)]
     csv: PathBuf,
-    /// madgwick or mahony.
-    #[arg(long)]
-    algorithm: String,
+    /// Attitude filter.
+    #[arg(long, value_enum)]
+    algorithm: AlgorithmFlag,
     /// Fixed sample rate (Hz); else dt from time_s.
     #[arg(long)]
     rate: Option<f64>,
@@ -50,9 +51,9 @@ struct AhrsArgs {
 
 #[derive(Args, Debug, Clone)]
 struct DecodeArgs {
-    /// Protocol: witmotion or selvedge (docs/serial-framing.md).
-    #[arg(long)]
-    protocol: String,
+    /// Protocol (docs/serial-framing.md for selvedge).
+    #[arg(long, value_enum)]
+    protocol: ProtocolFlag,
     /// A raw byte log, or a serial capture (`# serial <protocol> <baud>` + `E:` lines).
     file: PathBuf,
     /// Print one JSON document per packet, then the summary.
@@ -69,9 +70,6 @@ pub fn run(a: ImuArgs) -> Result<()> {
 }
 
 fn decode(a: DecodeArgs) -> Result<()> {
-    if a.protocol != "witmotion" && a.protocol != "selvedge" {
-        bail!("--protocol {:?}: expected witmotion or selvedge", a.protocol);
-    }
     let raw = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
     // A serial capture is text starting with a comment; anything else is raw bytes.
     let bytes = if raw.starts_with(b"# serial") {
@@ -80,7 +78,7 @@ fn decode(a: DecodeArgs) -> Result<()> {
     } else {
         raw
     };
-    if a.protocol == "selvedge" {
+    if a.protocol == ProtocolFlag::Selvedge {
         let mut d = selvedge_perception::serial::SelvedgeDecoder::new();
         for chunk in bytes.chunks(4096) {
             for p in d.push(chunk) {
@@ -136,10 +134,9 @@ fn ahrs(a: AhrsArgs) -> Result<()> {
         Madgwick(Madgwick),
         Mahony(Mahony),
     }
-    let mut filter = match a.algorithm.as_str() {
-        "madgwick" => Filter::Madgwick(Madgwick::new(a.gain.unwrap_or(0.1))),
-        "mahony" => Filter::Mahony(Mahony::new(a.gain.unwrap_or(1.0), a.ki)),
-        other => bail!("--algorithm {other:?}: expected madgwick or mahony"),
+    let mut filter = match a.algorithm {
+        AlgorithmFlag::Madgwick => Filter::Madgwick(Madgwick::new(a.gain.unwrap_or(0.1))),
+        AlgorithmFlag::Mahony => Filter::Mahony(Mahony::new(a.gain.unwrap_or(1.0), a.ki)),
     };
     if let Some(r) = a.rate {
         if !(r.is_finite() && r > 0.0) {

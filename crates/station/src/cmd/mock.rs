@@ -6,9 +6,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use selvedge_mock::generator::{GestureScript, HidGenerator, ImuGenerator, ImuProtocol};
+use selvedge_mock::generator::{GestureScript, HidGenerator, ImuGenerator};
 use selvedge_mock::recording::Recording;
 
+use super::flags::ProtocolFlag;
 use crate::output::print_json;
 
 /// Arguments of `selvedge mock`.
@@ -56,9 +57,9 @@ struct ImuArgs {
     /// Gesture script (TOML) with tilt / rest actions.
     #[arg(long)]
     script: PathBuf,
-    /// Framing: witmotion or selvedge.
-    #[arg(long)]
-    protocol: String,
+    /// Framing.
+    #[arg(long, value_enum)]
+    protocol: ProtocolFlag,
     /// Output serial capture.
     #[arg(long)]
     out: PathBuf,
@@ -146,7 +147,7 @@ fn gesture(a: GestureArgs) -> Result<()> {
 }
 
 fn imu(a: ImuArgs) -> Result<()> {
-    let protocol: ImuProtocol = a.protocol.parse().map_err(|e: String| anyhow::anyhow!("--protocol: {e}"))?;
+    let protocol = a.protocol.protocol();
     let script = read_script(&a.script, a.seed)?;
     let s = ImuGenerator::new(protocol).with_baud(a.baud).generate(&script)?;
     s.recording.write(&a.out)?;

@@ -4,6 +4,7 @@ pub mod demo;
 pub mod devices;
 pub mod eval;
 pub mod filter;
+pub mod flags;
 pub mod hid;
 pub mod imu;
 pub mod mock;

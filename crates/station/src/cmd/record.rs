@@ -11,12 +11,13 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::{ArgGroup, Args};
 use selvedge_mock::recording::{DeviceInfo, RecordedEvent, Recording, SerialHeader};
-use selvedge_perception::device::{DeviceEvent, DeviceId, DeviceKind, SerialProtocol};
+use selvedge_perception::device::{DeviceEvent, DeviceId, DeviceKind};
 use selvedge_perception::drivers::{
     list_hid_devices, spawn_hid, spawn_serial, DriverHandle, HidConfig, HidTarget, SerialConfig,
 };
 use selvedge_types::{Clock, MonotonicClock, Timestamp};
 
+use super::flags::ProtocolFlag;
 use crate::output::print_json;
 
 /// Arguments of `selvedge record`.
@@ -29,9 +30,9 @@ pub struct RecordArgs {
     /// Serial port to record (e.g. /dev/ttyUSB0).
     #[arg(long, value_name = "PATH")]
     serial: Option<String>,
-    /// Serial protocol, written in the capture header: witmotion or selvedge.
-    #[arg(long, default_value = "witmotion", conflicts_with = "hid")]
-    protocol: String,
+    /// Serial protocol, written in the capture header.
+    #[arg(long, value_enum, default_value_t = ProtocolFlag::Witmotion, conflicts_with = "hid")]
+    protocol: ProtocolFlag,
     /// Serial baud rate.
     #[arg(long, default_value_t = 115_200, conflicts_with = "hid")]
     baud: u32,
@@ -116,9 +117,7 @@ pub fn run(a: RecordArgs) -> Result<()> {
     let (path, serial) = match (&a.hid, &a.serial) {
         (Some(p), None) => (p.clone(), None),
         (None, Some(p)) => {
-            let Some(protocol) = SerialProtocol::from_name(&a.protocol) else {
-                bail!("--protocol {:?}: expected witmotion or selvedge", a.protocol);
-            };
+            let protocol = a.protocol.protocol();
             if a.baud == 0 {
                 bail!("--baud 0: must be a positive baud rate");
             }

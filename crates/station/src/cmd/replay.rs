@@ -7,8 +7,9 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use super::flags::AlgorithmFlag;
 use anyhow::{bail, Context, Result};
-use clap::{Args, ValueEnum};
+use clap::Args;
 use selvedge_mock::recording::Recording;
 use selvedge_mock::replay::{Replay, ReplaySource};
 use selvedge_perception::device::DeviceId;
@@ -32,8 +33,8 @@ pub struct ReplayArgs {
     #[arg(long, default_value_t = 0.012)]
     delay: f64,
     /// Attitude filter.
-    #[arg(long, value_enum, default_value_t = Algorithm::Madgwick)]
-    algorithm: Algorithm,
+    #[arg(long, value_enum, default_value_t = AlgorithmFlag::Madgwick)]
+    algorithm: AlgorithmFlag,
     /// Pace the replay on the host clock instead of a virtual one.
     #[arg(long)]
     realtime: bool,
@@ -43,12 +44,6 @@ pub struct ReplayArgs {
     /// Print frames as JSON lines (the only output format; kept for symmetry with other commands).
     #[arg(long)]
     json: bool,
-}
-
-#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-enum Algorithm {
-    Madgwick,
-    Mahony,
 }
 
 /// Runs the command.
@@ -82,8 +77,8 @@ pub fn run(a: ReplayArgs) -> Result<()> {
     let params = PipelineParams {
         delay_s: a.delay,
         ahrs: match a.algorithm {
-            Algorithm::Madgwick => AhrsChoice::Madgwick { beta: 0.1 },
-            Algorithm::Mahony => AhrsChoice::Mahony { kp: 1.0, ki: 0.0 },
+            AlgorithmFlag::Madgwick => AhrsChoice::Madgwick { beta: 0.1 },
+            AlgorithmFlag::Mahony => AhrsChoice::Mahony { kp: 1.0, ki: 0.0 },
         },
         ..PipelineParams::default()
     };
