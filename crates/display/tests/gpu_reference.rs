@@ -1,4 +1,4 @@
-//! The wgpu renderer against the CPU reference renderer on the same model: PSNR ≥ 45 dB
+//! The wgpu renderer against the CPU reference renderer on the same model: PSNR ≥ 120 dB
 //! (DESIGN §6, issue 5). Runs on whatever Vulkan adapter there is — lavapipe in CI; no
 //! adapter is a failure that says how to install one, never a skip.
 
@@ -112,7 +112,8 @@ fn gpu_views_match_the_cpu_reference() {
             let opaque = cpu.rgba.chunks_exact(4).filter(|p| p[3] > 0.5).count();
             eprintln!("model {seed} (carved {carve}) view {k}: {p:.1} dB, {opaque} opaque pixels");
             assert!(opaque > 20 && opaque < cpu.rgba.len() / 4, "view {k} should see both fabric and background");
-            assert!(p >= 45.0, "model {seed} view {k}: GPU vs CPU {p:.2} dB < 45");
+            // Measured 138–143 dB: the floor catches a regression, not only a broken kernel.
+            assert!(p >= 125.0, "model {seed} view {k}: GPU vs CPU {p:.2} dB < 125");
             let depth_err = got.depth.iter().zip(&cpu.depth).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
             assert!(depth_err < 0.05, "depth differs by {depth_err}");
         }
@@ -179,7 +180,8 @@ fn deformed_gpu_views_match_the_cpu_reference() {
             let moved = psnr(&over_grey(&still), &over_grey(&cpu.view)).unwrap();
             eprintln!("{name} rest, view {k}: GPU vs CPU {p:.1} dB (deformed vs static {moved:.1} dB)");
             assert!(moved < 45.0, "{name} view {k}: the press hardly changes the image ({moved:.1} dB)");
-            assert!(p >= 45.0, "{name} rest, view {k}: GPU vs CPU {p:.2} dB < 45");
+            // Measured 129–136 dB.
+            assert!(p >= 120.0, "{name} rest, view {k}: GPU vs CPU {p:.2} dB < 120");
         }
     }
 }
@@ -204,12 +206,14 @@ fn a_deformation_update_rewrites_the_buffers_in_place() {
     let flat = renderer.render(&ctx, &m, &gpu, Some(&deformation), cam, &opts).unwrap_or_else(|e| panic!("{e}"));
     let still = renderer.render(&ctx, &m, &gpu, None, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
     let p = psnr(&over_grey(&flat), &over_grey(&still)).unwrap();
-    assert!(p >= 60.0, "zero displacement vs static: {p:.1} dB");
+    eprintln!("zero displacement vs static: {p:.1} dB");
+    assert!(p >= 120.0, "zero displacement vs static: {p:.1} dB");
     deformation.update(&ctx, &press_s).unwrap_or_else(|e| panic!("{e}"));
     let pressed = renderer.render(&ctx, &m, &gpu, Some(&deformation), cam, &opts).unwrap_or_else(|e| panic!("{e}"));
     let cpu = m.render_deformed(cam, &press_s, &opts);
     let p = psnr(&over_grey(&pressed), &over_grey(&cpu.view)).unwrap();
-    assert!(p >= 45.0, "after update: GPU vs CPU {p:.1} dB");
+    eprintln!("after update: GPU vs CPU {p:.1} dB");
+    assert!(p >= 120.0, "after update: GPU vs CPU {p:.1} dB");
 }
 
 /// Ray jobs (whole rays and distance ranges, static and deformed) give the records the

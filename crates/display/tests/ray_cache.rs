@@ -527,7 +527,8 @@ fn the_gpu_executor_gives_the_cpu_executors_frames() {
         let (b, cb) = on_gpu.render_frame(&mut gx, cam, change).unwrap_or_else(|e| panic!("{e}"));
         let p = psnr_db(&a, &b);
         eprintln!("GPU vs CPU cached frame: {p:.1} dB; {ca:?} / {cb:?}");
-        assert!(p >= 45.0, "{p:.1} dB");
+        // Measured 126–134 dB with identical plans.
+        assert!(p >= 115.0, "{p:.1} dB");
         assert_eq!((ca.reused, ca.remarched), (cb.reused, cb.remarched));
         assert!(ca.repaired.abs_diff(cb.repaired) <= ca.repaired / 100 + 2, "{ca:?} vs {cb:?}");
         // The GPU target holds the frame too (the window blits it).

@@ -156,7 +156,9 @@ fn shared_descriptors_match_the_readme_table() {
 fn local_copies_match_shared() {
     let dir = shared_hid_dir().join("recordings");
     assert!(dir.is_dir(), "{} is missing: the shared fixtures must sit beside the checkout", dir.display());
-    for p in hid_files(&local_dir()) {
+    let local = hid_files(&local_dir());
+    assert!(local.len() >= 4, "tests/fixtures holds {} recordings", local.len());
+    for p in local {
         let name = p.file_name().unwrap();
         let shared = std::fs::read(dir.join(name)).unwrap();
         assert!(std::fs::read(&p).unwrap() == shared, "{} differs", p.display());

@@ -119,7 +119,10 @@ fn pressed_tapestry_matches_its_ground_truth() {
     assert_eq!(d["contraction"], true, "{summary}");
     assert_eq!(d["samples"]["unresolved"], 0, "{summary}");
     assert!(d["samples"]["vacated"].as_u64().is_some_and(|v| v > 0), "{summary}");
-    assert!(d["samples"]["max_residual_m"].as_f64().is_some_and(|r| r <= 1.4e-6), "{summary}");
+    // What the in-plane solve achieved on the 1.4 m sheet: ~1e-11 of its size, far
+    // below the 1e-6 above which a point would be counted unresolved (asserted 0 above).
+    eprintln!("deformed render: {}", d["samples"]);
+    assert!(d["samples"]["max_residual_m"].as_f64().is_some_and(|r| r <= 1.4e-10), "{summary}");
 
     let still = dir.path().join("still");
     selvedge(&["render", "--model", s(&model), "--data", s(&scene), "--split", "deformed_test", "--out", s(&still)]);
@@ -144,13 +147,17 @@ fn pressed_tapestry_matches_its_ground_truth() {
         renderer.starts_with("gpu:"),
         "render --gpu fell back to {renderer:?}: this test needs a Vulkan adapter (apt-get install mesa-vulkan-drivers libvulkan1)"
     );
+    // Measured: identical on two views, 91.5 dB on the third; the floor sits just below.
+    let mut compared = 0;
     for entry in std::fs::read_dir(&still).expect("still renders") {
         let name = entry.expect("entry").file_name();
         let (a, b) = (composite(&still.join(&name)), composite(&on_gpu.join(&name)));
         let p = selvedge_core::metrics::psnr(&a, &b).expect("same size");
         eprintln!("{}: GPU vs CPU {p:.1} dB", name.to_string_lossy());
-        assert!(p >= 45.0, "{}: GPU vs CPU {p:.2} dB < 45", name.to_string_lossy());
+        assert!(p >= 85.0, "{}: GPU vs CPU {p:.2} dB < 85", name.to_string_lossy());
+        compared += 1;
     }
+    assert_eq!(compared, 3, "three deformed_test views");
     // The pressed views on the GPU against the CPU's deformed renders.
     let deformed_gpu = dir.path().join("deformed_gpu");
     let out = selvedge(&[
@@ -170,13 +177,16 @@ fn pressed_tapestry_matches_its_ground_truth() {
     ]);
     let summary: serde_json::Value = serde_json::from_str(out.lines().last().expect("summary")).expect("JSON");
     assert!(summary["renderer"].as_str().unwrap_or("").starts_with("gpu:"), "{summary}");
+    let mut compared = 0;
     for entry in std::fs::read_dir(&deformed).expect("deformed renders") {
         let name = entry.expect("entry").file_name();
         let (a, b) = (composite(&deformed.join(&name)), composite(&deformed_gpu.join(&name)));
         let p = selvedge_core::metrics::psnr(&a, &b).expect("same size");
         eprintln!("{} pressed: GPU vs CPU {p:.1} dB", name.to_string_lossy());
-        assert!(p >= 45.0, "{} pressed: GPU vs CPU {p:.2} dB < 45", name.to_string_lossy());
+        assert!(p >= 85.0, "{} pressed: GPU vs CPU {p:.2} dB < 85", name.to_string_lossy());
+        compared += 1;
     }
+    assert_eq!(compared, 3, "three pressed views");
     // The station window under Xvfb: its presented frame against the headless GPU render.
     let shot = dir.path().join("window.png");
     let report = view_under_xvfb(&model, &scene, &["--frames", "3", "--screenshot", s(&shot)]);
@@ -185,7 +195,8 @@ fn pressed_tapestry_matches_its_ground_truth() {
     let name = format!("{}.png", report["view"].as_str().expect("view name"));
     let p = selvedge_core::metrics::psnr(&composite(&shot), &composite(&on_gpu.join(&name))).expect("same size");
     eprintln!("window screenshot vs headless GPU render: {p:.1} dB");
-    assert!(p >= 40.0, "window screenshot vs headless render: {p:.2} dB");
+    // Measured 65.1 dB (the window's 8-bit surface against the headless PNG).
+    assert!(p >= 60.0, "window screenshot vs headless render: {p:.2} dB");
     // The pressed fabric in the window: its frame against the headless pressed GPU render.
     let pressed_shot = dir.path().join("window_pressed.png");
     let report = view_under_xvfb(
@@ -201,7 +212,7 @@ fn pressed_tapestry_matches_its_ground_truth() {
         "pressed window frame vs headless pressed render: {p_pressed:.1} dB (vs the unpressed one: {p_still:.1} dB)"
     );
     assert!(
-        p_pressed >= 40.0 && p_pressed > p_still + 3.0,
+        p_pressed >= 60.0 && p_pressed > p_still + 10.0,
         "pressed window {p_pressed:.1} dB, unpressed {p_still:.1} dB"
     );
     // A scripted orbit in the window: each frame re-rendered through the ray cache; the last
@@ -239,7 +250,8 @@ fn pressed_tapestry_matches_its_ground_truth() {
     let p = selvedge_core::metrics::psnr(&composite(&moved), &reference).expect("same size");
     let p_first = selvedge_core::metrics::psnr(&composite(&shot), &reference).expect("same size");
     eprintln!("orbited window frame vs headless render of its camera: {p:.1} dB (unmoved frame: {p_first:.1} dB)");
-    assert!(p >= 40.0 && p > p_first + 3.0, "orbited frame {p:.1} dB, unmoved {p_first:.1} dB");
+    // Measured 53.0 dB (the cache repairs what the orbit moved; unmoved: 19.6 dB).
+    assert!(p >= 48.0 && p > p_first + 20.0, "orbited frame {p:.1} dB, unmoved {p_first:.1} dB");
     let (p_def, ssim_def) = eval(&scene, "deformed_test", &deformed);
     let (p_still, _) = eval(&scene, "deformed_test", &still);
     // Measured 29.4–29.9 dB per view (the model itself: ≈ 29.6 dB on the rest test views).

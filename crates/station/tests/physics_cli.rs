@@ -128,14 +128,19 @@ fn every_boundary_kind_and_in_plane_loads_solve() {
         csv.lines().skip(1).map(|l| l.split(',').map(|x| x.parse().expect("number")).collect()).collect();
     // In-plane loads move the sheet in its plane; the clamped edge t = H stays put.
     assert!(rows.iter().any(|r| r[2].abs() > 0.0));
-    for r in rows.iter().filter(|r| (r[1] - 1.2).abs() < 1e-12) {
+    let on = |pred: &dyn Fn(&[f64]) -> bool| -> Vec<&Vec<f64>> {
+        let edge: Vec<&Vec<f64>> = rows.iter().filter(|r| pred(r)).collect();
+        assert!(edge.len() >= 10, "only {} grid nodes on the edge", edge.len());
+        edge
+    };
+    for r in on(&|r| (r[1] - 1.2).abs() < 1e-12) {
         assert!(r[2].abs() < 1e-15 && r[3].abs() < 1e-15 && r[4].abs() < 1e-15, "{r:?}");
     }
     // The pinned edge s = W holds u_n and in-plane motion; the simply supported t = 0 holds u_n only.
-    for r in rows.iter().filter(|r| (r[0] - 0.8).abs() < 1e-12) {
+    for r in on(&|r| (r[0] - 0.8).abs() < 1e-12) {
         assert!(r[4].abs() < 1e-15 && r[2].abs() < 1e-15, "{r:?}");
     }
-    assert!(rows.iter().filter(|r| r[1] == 0.0).all(|r| r[4].abs() < 1e-15));
+    assert!(on(&|r| r[1] == 0.0).iter().all(|r| r[4].abs() < 1e-15));
     assert!(rows.iter().filter(|r| r[1] == 0.0 && r[0] > 0.0 && r[0] < 0.8).any(|r| r[2].abs() > 0.0));
 }
 

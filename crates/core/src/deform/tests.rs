@@ -174,7 +174,15 @@ fn skipping_under_deformation_drops_only_empty_samples() {
         }
         assert!(stats.fabric > 0 && stats.vacated > 0 && stats.unresolved == 0, "{name}: {stats:?}");
         assert!(fabric_samples > 0, "{name}: no turned view directions");
-        assert!(stats.max_residual_m <= RESIDUAL_TOLERANCE * rest.size());
+        // What the solve achieved, not what the classification allows: fabric points
+        // converge to ~1e-11 of the sheet size (above RESIDUAL_TOLERANCE they would be
+        // unresolved, counted above), so a solve that merely scrapes under the tolerance
+        // fails here.
+        eprintln!(
+            "{name}: largest residual {:.3e} m, {} iterations at most",
+            stats.max_residual_m, stats.max_iterations
+        );
+        assert!(stats.max_residual_m <= 1e-4 * RESIDUAL_TOLERANCE * rest.size(), "{name}: {stats:?}");
         // Far fewer cells mapped than the whole grid.
         assert!(sampler.marked_cells() * 4 < grid.len(), "{name}: {} of {}", sampler.marked_cells(), grid.len());
     }
