@@ -1,7 +1,8 @@
 //! `cargo xtask`: the project's automation.
 //!
 //! - `cargo xtask ci`: what CI runs — format check, clippy with warnings as errors, the
-//!   layering rules of DESIGN §1, and the whole test suite.
+//!   layering rules of ARCHITECTURE.md, the whole test suite and `selvedge demo --quick`
+//!   with its scores against floors.
 //! - `cargo xtask bench nerf [--seconds S]`: the NeRF benchmark (training throughput and
 //!   the time → PSNR/SSIM curve, render time at 512², parameters, peak memory) on the
 //!   built-in tapestry, printed as Markdown for docs/benchmarks.md.
@@ -81,6 +82,28 @@ fn ci(root: &Path) -> Result<()> {
     layering(root)?;
     run(root, "cargo", &["test", "--workspace", "--all-targets"])?;
     run(root, "cargo", &["test", "--workspace", "--doc"])?;
+    demo_quick(root)
+}
+
+/// The README's first command in miniature: `selvedge demo --quick` (a 64² tapestry,
+/// 400 training steps, the 6 cm press), its printed scores checked against floors that
+/// sit ~2 dB under what it measures (test 29.4 dB / SSIM 0.959, pressed 28.9 / 0.954).
+fn demo_quick(root: &Path) -> Result<()> {
+    let out = root.join("target/demo-quick");
+    let out = out.to_str().context("non-UTF-8 path")?;
+    let text =
+        output(root, "cargo", &["run", "-q", "-p", "selvedge", "--", "demo", "--quick", "--out", out, "--json"])?;
+    let last = text.lines().last().context("demo --quick printed nothing on stdout")?;
+    let scores: serde_json::Value = serde_json::from_str(last).context("demo --quick JSON")?;
+    let floors = [("test", 27.0, 0.94), ("pressed", 26.5, 0.93)];
+    for (split, psnr_floor, ssim_floor) in floors {
+        let psnr = scores[split]["psnr_db"].as_f64().with_context(|| format!("no {split}.psnr_db in {last}"))?;
+        let ssim = scores[split]["ssim"].as_f64().with_context(|| format!("no {split}.ssim in {last}"))?;
+        eprintln!("demo --quick {split}: PSNR {psnr:.2} dB (floor {psnr_floor}), SSIM {ssim:.4} (floor {ssim_floor})");
+        if !(psnr >= psnr_floor && ssim >= ssim_floor) {
+            bail!("demo --quick: {split} scores PSNR {psnr:.2} dB / SSIM {ssim:.4}, under the floors {psnr_floor} / {ssim_floor}");
+        }
+    }
     Ok(())
 }
 
