@@ -39,6 +39,35 @@ impl Default for SimulationConfig {
 
 /// The sheet in motion: modal oscillators advanced one fixed step at a time under a
 /// constant load plus wind, and the displacement field read out on demand.
+///
+/// ```
+/// use selvedge_physics::{LoadCase, Material, PointLoad, Prestress, Sheet, SheetMesh, SheetSolver};
+/// use selvedge_physics::{Simulation, SimulationConfig};
+/// use selvedge_types::materials::MaterialValues;
+/// use selvedge_types::scene::{BoundarySpec, EdgeCondition};
+/// use selvedge_types::SheetChange;
+/// // A 0.5 × 0.7 m silk hanging from its top edge, on a coarse mesh.
+/// let silk = MaterialValues {
+///     young_modulus_pa: 5e7, poisson_ratio: 0.3, areal_density_kg_m2: 0.07, thickness_m: 1e-4,
+///     bending_rigidity_n_m: Some(2e-6), damping_ratio: 0.03,
+/// };
+/// let boundary = BoundarySpec { t_max: EdgeCondition::Pinned, ..Default::default() };
+/// let mut sheet = Sheet { size: [0.5, 0.7], boundary, material: Material::new(silk)?, prestress: Prestress::NONE };
+/// sheet.prestress = sheet.gravity_prestress([0.0, 0.0], [0.0, -9.81]);
+/// let solver = SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(8, sheet.size))?;
+/// let mut sim = Simulation::new(&solver, &SimulationConfig { modes: 8, ..Default::default() })?;
+/// let press = PointLoad { at: [0.25, 0.35], force: [0.0, 0.0, -0.2], radius: 0.02 };
+/// sim.set_constant_load(&LoadCase { points: vec![press], ..Default::default() });
+/// let rest = sim.state()?; // the first state: the whole sheet counts as changed
+/// for _ in 0..33 {
+///     sim.step(); // 1 ms each
+/// }
+/// let now = sim.state()?;
+/// assert_eq!(rest.dirty, SheetChange::Everywhere);
+/// assert!(matches!(now.dirty, SheetChange::Within(r) if r.contains(0.25, 0.35)));
+/// assert!(now.displacement.max_abs() > 0.0);
+/// # Ok::<(), selvedge_physics::PhysicsError>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct Simulation {
     basis: ModalBasis,

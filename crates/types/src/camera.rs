@@ -115,6 +115,17 @@ impl Camera {
 
     /// Continuous pixel coordinates of world point `x` and its distance from the camera
     /// centre; `None` behind the camera. For many points use [`Camera::projection`].
+    ///
+    /// ```
+    /// use glam::Vec3;
+    /// use selvedge_types::Camera;
+    /// let cam = Camera::look_at(Vec3::new(0.0, 0.0, 2.0), Vec3::ZERO, Vec3::Y, 0.8, 64, 64);
+    /// // The ray through a pixel centre and back.
+    /// let ray = cam.pixel_ray(10, 20);
+    /// let ([x, y], dist) = cam.project(ray.at(1.5)).expect("in front of the camera");
+    /// assert!((x - 10.5).abs() < 1e-3 && (y - 20.5).abs() < 1e-3 && (dist - 1.5).abs() < 1e-4);
+    /// assert!(cam.project(Vec3::new(0.0, 0.0, 3.0)).is_none()); // behind it
+    /// ```
     pub fn project(&self, x: Vec3) -> Option<([f32; 2], f32)> {
         self.projection()?.project(x)
     }

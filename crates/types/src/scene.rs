@@ -602,6 +602,17 @@ impl DisplacementField {
     /// Parses CSV text (see [`DISPLACEMENT_CSV_HEADER`]); the grid size is inferred from
     /// the s and t columns, which must form a complete regular grid starting at (0, 0)
     /// with s varying fastest. Blank lines are skipped. `origin_name` prefixes errors.
+    ///
+    /// ```
+    /// use selvedge_types::scene::DisplacementField;
+    /// let text = "s_m,t_m,u_s_m,u_t_m,u_n_m\n0,0,0,0,0\n1,0,0,0,0\n0,2,0,0,0.02\n1,2,0,0,0.04\n";
+    /// let u = DisplacementField::from_csv_str(text, "press.csv")?;
+    /// assert_eq!((u.nx(), u.ny()), (2, 2));
+    /// assert!((u.sample(0.5, 1.0)[2] - 0.015).abs() < 1e-12); // bilinear between nodes
+    /// let bad = DisplacementField::from_csv_str("s_m,t_m,u_s_m,u_t_m,u_n_m\n0,0,0,0,x\n", "bad.csv");
+    /// assert!(bad.unwrap_err().to_string().contains("bad.csv"));
+    /// # Ok::<(), selvedge_types::scene::SceneError>(())
+    /// ```
     pub fn from_csv_str(text: &str, origin_name: &str) -> Result<Self, SceneError> {
         let o = origin_name;
         let mut lines = text.lines().enumerate().map(|(k, l)| (k + 1, l.trim_end_matches('\r')));

@@ -80,6 +80,16 @@ fn check_finite(v: &[f32]) -> Result<(), MetricError> {
 /// 10·log10(1 / MSE), the MSE taken over all values (all channels of all pixels).
 ///
 /// Identical images give `f64::INFINITY`; reports clamp it to [`PSNR_CAP_DB`].
+///
+/// ```
+/// use selvedge_core::metrics::psnr;
+/// let truth = [0.2f32, 0.4, 0.6, 0.8];
+/// let pred = [0.3f32, 0.4, 0.6, 0.8]; // MSE = 0.01 / 4
+/// assert!((psnr(&truth, &pred)? - 26.0206).abs() < 1e-3);
+/// assert!(psnr(&truth, &truth)?.is_infinite());
+/// assert!(psnr(&truth, &pred[..3]).is_err()); // sizes must agree
+/// # Ok::<(), selvedge_core::metrics::MetricError>(())
+/// ```
 pub fn psnr(a: &[f32], b: &[f32]) -> Result<f64, MetricError> {
     if a.len() != b.len() {
         return Err(MetricError::LengthMismatch { a: a.len(), b: b.len() });

@@ -160,6 +160,17 @@ fn saturate(v: f64) -> f64 {
 
 /// A One Euro filter for one scalar channel (filter x and y of a contact separately).
 /// See the module docs for the equations and for what happens on bad input.
+///
+/// ```
+/// use selvedge_perception::filters::{OneEuroFilter, OneEuroParams};
+/// let params = OneEuroParams { freq_hz: 120.0, min_cutoff_hz: 1.0, beta: 0.1, d_cutoff_hz: 1.0 };
+/// let mut f = OneEuroFilter::new(params)?;
+/// assert_eq!(f.filter_at(0.5, 0.0), 0.5); // the first sample passes through
+/// let smoothed = f.filter_at(0.6, 1.0 / 120.0);
+/// assert!(smoothed > 0.5 && smoothed < 0.6); // a jump is followed, not copied
+/// assert_eq!(f.filter_at(f64::NAN, 2.0 / 120.0), smoothed); // bad input is skipped
+/// # Ok::<(), selvedge_perception::filters::OneEuroError>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct OneEuroFilter {
     params: OneEuroParams,
