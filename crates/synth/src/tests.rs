@@ -235,7 +235,7 @@ fn rest_offset_csv_round_trips_and_matches_the_rendered_surface() {
     for k in 0..300 {
         let s = 0.02 + 0.96 * ((k as f64 * 0.618_034) % 1.0);
         let t = 0.02 + 1.36 * ((k as f64 * 0.754_878) % 1.0);
-        let p = scene.world_point(s, t, field.sample(s, t));
+        let p = scene.sheet.world_point(s, t, field.sample(s, t));
         let h = r.trace(&down(p[0], p[1])).unwrap_or_else(|| panic!("must hit at ({s}, {t})"));
         assert!((h.position[2] - p[2]).abs() < 1.2e-4, "({s}, {t}): {} vs {}", h.position[2], p[2]);
     }
