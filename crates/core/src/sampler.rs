@@ -1,9 +1,12 @@
 //! Ray marching through the occupancy grid: samples at a fixed step along the ray
 //! (aligned to the ray's own step lattice, so a pixel samples the same points every
-//! frame), skipping each empty cell in one jump to its exit.
+//! frame), skipping each empty cell in one jump to its exit. A [`Sampler`] turns a ray
+//! (and a distance range) into the samples a renderer evaluates: [`StaticSampler`] for
+//! the scene as trained, `deform::DeformedSampler` for the scene deformed.
 
+use crate::deform::MapStats;
 use crate::occupancy::OccupancyGrid;
-use glam::Vec3;
+use glam::{DMat3, Vec3};
 use selvedge_types::camera::Ray;
 
 /// One sample of a ray ready for the field: its distance along the ray, the point the
@@ -161,4 +164,84 @@ mod tests {
         let capped = Ray { origin: Vec3::new(0.5, 0.5, 2.0), dir: Vec3::new(0.0, 0.0, -1.0) };
         assert_eq!(march(&capped, &g, MarchParams { step: 1e-4, max_samples: 50 }, 0.0, &mut out), 50);
     }
+}
+
+/// The samples a renderer collects from a [`Sampler`] for a batch of rays.
+#[derive(Debug, Clone, Default)]
+pub struct RaySamples {
+    /// Every ray's samples, ray after ray, each in order along its ray.
+    pub samples: Vec<RaySample>,
+    /// The deformation gradients [`RaySample::gradient`] indexes (empty for a static scene).
+    pub gradients: Vec<DMat3>,
+    /// How the samples near the fabric were mapped (zero for a static scene).
+    pub stats: MapStats,
+}
+
+impl RaySamples {
+    /// Empties the samples, gradients and counts, keeping the memory.
+    pub fn clear(&mut self) {
+        self.samples.clear();
+        self.gradients.clear();
+        self.stats = MapStats::default();
+    }
+}
+
+/// Where a renderer's samples come from: a ray and an optional distance range in, the
+/// samples to evaluate out.
+pub trait Sampler: Sync {
+    /// Appends the samples of `ray` on the lattice t = (k + ½)·step of `params` to `out`:
+    /// all of them, or with `range` = (a, b) only those with a ≤ t ≤ b, exactly the points
+    /// a whole march takes there (a NaN bound leaves that side open).
+    fn sample(&self, ray: &Ray, params: MarchParams, range: Option<(f32, f32)>, out: &mut RaySamples);
+}
+
+/// The scene as trained: lattice points in occupied cells.
+#[derive(Debug, Clone, Copy)]
+pub struct StaticSampler<'a> {
+    grid: &'a OccupancyGrid,
+}
+
+impl<'a> StaticSampler<'a> {
+    /// Samples through `grid`.
+    pub fn new(grid: &'a OccupancyGrid) -> Self {
+        StaticSampler { grid }
+    }
+}
+
+impl Sampler for StaticSampler<'_> {
+    fn sample(&self, ray: &Ray, params: MarchParams, range: Option<(f32, f32)>, out: &mut RaySamples) {
+        let grid = self.grid;
+        let Some((a, b)) = range.map(|(a, b)| open_range(a, b)) else {
+            walk_lattice(ray, grid, params, 0.5, |t, p, c| {
+                if grid.is_occupied_index(grid.index(c)) {
+                    out.samples.push(RaySample::plain(t, p, ray.dir));
+                    LatticePoint::Sampled
+                } else {
+                    LatticePoint::EmptyCell
+                }
+            });
+            return;
+        };
+        walk_lattice(ray, grid, params, 0.5, |t, p, c| {
+            if t > b {
+                // Nothing past the range is needed: jump through the rest.
+                return LatticePoint::EmptyCell;
+            }
+            if grid.is_occupied_index(grid.index(c)) {
+                if t >= a {
+                    out.samples.push(RaySample::plain(t, p, ray.dir));
+                }
+                // Counted towards max_samples even before the range, as a full march
+                // counts it.
+                LatticePoint::Sampled
+            } else {
+                LatticePoint::EmptyCell
+            }
+        });
+    }
+}
+
+/// A range with NaN bounds opened (−∞ below, +∞ above).
+pub fn open_range(a: f32, b: f32) -> (f32, f32) {
+    (if a.is_nan() { f32::NEG_INFINITY } else { a }, if b.is_nan() { f32::INFINITY } else { b })
 }

@@ -16,7 +16,7 @@ use glam::{DMat3, DVec3, Vec3};
 use super::canonical_map::{SampleMap, SheetDeformation};
 use super::polar::polar_decomposition;
 use crate::occupancy::OccupancyGrid;
-use crate::sampler::{walk_lattice, LatticePoint, MarchParams, RaySample};
+use crate::sampler::{open_range, walk_lattice, LatticePoint, MarchParams, RaySample, RaySamples, Sampler};
 use selvedge_types::camera::Ray;
 
 /// The view direction the colour network sees for `sample`: Rᵀ·dir with R the polar
@@ -190,5 +190,26 @@ impl<'a> DeformedSampler<'a> {
                 LatticePoint::Passed
             }
         })
+    }
+}
+
+impl Sampler for DeformedSampler<'_> {
+    fn sample(&self, ray: &Ray, params: MarchParams, range: Option<(f32, f32)>, out: &mut RaySamples) {
+        let start = out.samples.len();
+        self.march(ray, params, 0.5, &mut out.samples, &mut out.gradients, &mut out.stats);
+        if let Some((a, b)) = range {
+            // The deformed walk has no range of its own: keep the in-range samples (their
+            // gradient indices stay valid; unused gradients are harmless).
+            let (a, b) = open_range(a, b);
+            let mut k = start;
+            for i in start..out.samples.len() {
+                let t = out.samples[i].t;
+                if t >= a && t <= b {
+                    out.samples[k] = out.samples[i];
+                    k += 1;
+                }
+            }
+            out.samples.truncate(k);
+        }
     }
 }

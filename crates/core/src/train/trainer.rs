@@ -11,7 +11,7 @@ use crate::config::TrainConfig;
 use crate::dataset::Dataset;
 use crate::field::{FieldBatch, FieldGrads};
 use crate::model::NerfModel;
-use crate::render::{composite, composite_backward, MIN_TRANSMITTANCE};
+use crate::render::{composite, composite_backward, Rounds};
 use crate::sampler::march;
 use crate::train::adam::{Adam, AdamParams};
 use glam::Vec3;
@@ -55,6 +55,7 @@ struct Task {
     d_sigma: Vec<f32>,
     d_rgb: Vec<f32>,
     owner: Vec<u32>,
+    rounds: Rounds,
     enc_store: Vec<f32>,
     loss: f64,
     sq: f64,
@@ -71,7 +72,6 @@ struct RayItem {
     start: usize,
     end: usize,
     used: usize,
-    trans: f32,
 }
 
 /// Trains a [`NerfModel`] on a dataset's training split.
@@ -116,6 +116,7 @@ impl<'a> Trainer<'a> {
                 d_sigma: Vec::new(),
                 d_rgb: Vec::new(),
                 owner: Vec::new(),
+                rounds: Rounds::default(),
                 enc_store: Vec::new(),
                 loss: 0.0,
                 sq: 0.0,
@@ -364,16 +365,7 @@ fn run_task(
         let target = [0, 1, 2].map(|c| px[c] * px[3] + bg[c] * (1.0 - px[3]));
         let start = task.t.len();
         march(&ray, &model.occupancy, params, rng.gen::<f32>(), &mut task.t);
-        task.rays.push(RayItem {
-            origin: ray.origin,
-            dir: ray.dir,
-            target,
-            bg,
-            start,
-            end: task.t.len(),
-            used: 0,
-            trans: 1.0,
-        });
+        task.rays.push(RayItem { origin: ray.origin, dir: ray.dir, target, bg, start, end: task.t.len(), used: 0 });
     }
     // Early termination, as rendering does it: rays of a block advance together through
     // density-only rounds of ROUND_SAMPLES samples until their transmittance falls below
@@ -397,43 +389,31 @@ fn run_task(
         task.enc_store.resize((task.rays[r1 - 1].end - block_first) * enc_dim, 0.0);
         for r in task.rays[r0..r1].iter_mut() {
             r.used = 0;
-            r.trans = 1.0;
         }
+        task.rounds.reset(task.rays[r0..r1].iter().map(|r| (r.start, r.end)));
         loop {
             b.clear();
             task.owner.clear();
-            for (k, r) in task.rays[r0..r1].iter().enumerate() {
-                if r.trans < MIN_TRANSMITTANCE {
-                    continue;
-                }
-                let from = r.start + r.used;
-                let to = r.end.min(from + ROUND_SAMPLES);
-                for &t in &task.t[from..to] {
-                    b.positions.push(model.cube.to_unit(r.origin + r.dir * t));
-                    task.owner.push(k as u32);
-                }
-            }
-            if b.is_empty() {
+            let (rays, t, owner) = (&task.rays[r0..r1], &task.t, &mut task.owner);
+            let taken = task.rounds.round(ROUND_SAMPLES, |k, i| {
+                let r = &rays[k];
+                b.positions.push(model.cube.to_unit(r.origin + r.dir * t[i]));
+                owner.push(k as u32);
+            });
+            if taken == 0 {
                 break;
             }
             task.marched += b.len() as u64;
             model.field.forward_density(b);
-            // Keep each sample's encoding (by its index in `task.t`, relative to the block)
-            // so the full pass does not read the hash grid again.
+            // Keep each absorbed sample's encoding (by its index in `task.t`, relative to
+            // the block) so the full pass does not read the hash grid again.
             for (j, (&k, &s)) in task.owner.iter().zip(&b.sigma).enumerate() {
-                let r = &mut task.rays[r0 + k as usize];
-                if r.trans >= MIN_TRANSMITTANCE {
-                    r.trans *= (-s * dt).exp();
+                if task.rounds.absorb(k as usize, s, dt).is_some() {
+                    let r = &mut task.rays[r0 + k as usize];
                     let slot = r.start + r.used - block_first;
                     task.enc_store[slot * enc_dim..(slot + 1) * enc_dim]
                         .copy_from_slice(&b.encoding()[j * enc_dim..(j + 1) * enc_dim]);
                     r.used += 1;
-                }
-            }
-            // Rays that still see through but have no samples left are done too.
-            for r in task.rays[r0..r1].iter_mut() {
-                if r.start + r.used >= r.end {
-                    r.trans = 0.0;
                 }
             }
         }

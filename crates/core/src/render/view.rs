@@ -1,0 +1,206 @@
+//! The tile renderer every CPU path shares: rays in (whole, or inside a distance range),
+//! their samples from a [`Sampler`], densities in batches, early termination by
+//! [`Rounds`], colour only where the weight counts; pixels, depths and each ray's key
+//! samples out.
+
+use super::composite::Rounds;
+use super::jobs::{KeyTrack, KEY_WEIGHT};
+use super::{RenderOptions, RenderedView, TILE};
+use crate::deform::{canonical_dir, MapStats};
+use crate::field::FieldBatch;
+use crate::model::NerfModel;
+use crate::sampler::{RaySample, RaySamples, Sampler};
+use rayon::prelude::*;
+use selvedge_types::camera::{Camera, Ray};
+
+/// Per-thread scratch for rendering a tile.
+#[derive(Default)]
+pub(super) struct TileScratch {
+    batch: FieldBatch,
+    pub(super) samples: RaySamples,
+    sample_index: Vec<u32>,
+    spans: Vec<(usize, usize)>,
+    rounds: Rounds,
+    acc: Vec<[f32; 5]>,
+    owner: Vec<u32>,
+    sample_t: Vec<f32>,
+    weights: Vec<f32>,
+    keep: Vec<u32>,
+    pub(super) rays: Vec<(Ray, Option<(f32, f32)>)>,
+    pub(super) keys: Vec<KeyTrack>,
+    pub(super) rgba: Vec<f32>,
+    pub(super) depth: Vec<f32>,
+}
+
+impl NerfModel {
+    /// Renders every pixel of `camera` with samples from `sampler`, tile by tile in
+    /// parallel; the view and how the deformed samples were mapped.
+    pub(super) fn render_tiles<S: Sampler>(
+        &self,
+        camera: &Camera,
+        opts: &RenderOptions,
+        sampler: &S,
+    ) -> (RenderedView, MapStats) {
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let n = w * h;
+        let mut rgba = vec![0f32; n * 4];
+        let mut depth = vec![0f32; n];
+        let counts: Vec<(u64, u64, MapStats)> = rgba
+            .par_chunks_mut(TILE * 4)
+            .zip(depth.par_chunks_mut(TILE))
+            .enumerate()
+            .map_init(TileScratch::default, |s, (tile, (px, dp))| {
+                let first = tile * TILE;
+                let mut rays = std::mem::take(&mut s.rays);
+                rays.clear();
+                rays.extend(
+                    (first..first + dp.len()).map(|p| (camera.pixel_ray((p % w) as u32, (p / w) as u32), None)),
+                );
+                let (ds, cs) = self.render_pixels(&rays, opts, sampler, s, px, dp);
+                s.rays = rays;
+                (ds, cs, s.samples.stats)
+            })
+            .collect();
+        let mut stats = MapStats::default();
+        let (mut ds, mut cs) = (0, 0);
+        for (d, c, st) in &counts {
+            ds += d;
+            cs += c;
+            stats.merge(st);
+        }
+        let view = RenderedView {
+            width: camera.width,
+            height: camera.height,
+            rgba,
+            depth,
+            density_samples: ds,
+            colour_samples: cs,
+        };
+        (view, stats)
+    }
+
+    /// Renders `rays` (each whole or inside its distance range) into `rgba` (4 per ray)
+    /// and `depth`, and leaves each ray's key samples in `s.keys`; returns the density
+    /// and colour evaluations.
+    pub(super) fn render_pixels<S: Sampler>(
+        &self,
+        rays: &[(Ray, Option<(f32, f32)>)],
+        opts: &RenderOptions,
+        sampler: &S,
+        s: &mut TileScratch,
+        rgba: &mut [f32],
+        depth: &mut [f32],
+    ) -> (u64, u64) {
+        let params = self.march_params();
+        s.samples.clear();
+        s.spans.clear();
+        for (ray, range) in rays {
+            let start = s.samples.samples.len();
+            sampler.sample(ray, params, *range, &mut s.samples);
+            s.spans.push((start, s.samples.samples.len()));
+        }
+        let nr = rays.len();
+        s.rounds.reset(s.spans.iter().copied());
+        s.acc.clear();
+        s.acc.resize(nr, [0.0; 5]); // r, g, b, opacity, depth
+        s.keys.clear();
+        s.keys.resize(nr, KeyTrack::default());
+        let dt = params.step;
+        let mut density_samples = 0u64;
+        let mut colour_samples = 0u64;
+        loop {
+            s.batch.clear();
+            s.owner.clear();
+            s.sample_t.clear();
+            s.sample_index.clear();
+            let taken = s.rounds.round(opts.samples_per_round, |r, c| {
+                let smp = s.samples.samples[c];
+                s.batch.positions.push(self.cube.to_unit(smp.position));
+                s.batch.dirs.push(smp.dir.to_array());
+                s.owner.push(r as u32);
+                s.sample_t.push(smp.t);
+                s.sample_index.push(c as u32);
+                s.keys[r].samples += 1;
+            });
+            if taken == 0 {
+                break;
+            }
+            density_samples += s.batch.len() as u64;
+            self.field.forward_density(&mut s.batch);
+            self.weigh_round(opts, dt, s);
+            if !s.keep.is_empty() {
+                colour_samples += s.keep.len() as u64;
+                self.shade_round(s);
+            }
+        }
+        for r in 0..nr {
+            let a = s.acc[r];
+            let op = a[3];
+            let px = &mut rgba[4 * r..4 * r + 4];
+            if op > 1e-6 {
+                for c in 0..3 {
+                    px[c] = (a[c] / op).clamp(0.0, 1.0);
+                }
+                depth[r] = a[4] / op;
+            }
+            px[3] = op.clamp(0.0, 1.0);
+        }
+        (density_samples, colour_samples)
+    }
+
+    /// The round's weights in ray order (samples of one ray are contiguous and in order),
+    /// the samples whose colour counts in `s.keep`, and each ray's key samples.
+    fn weigh_round(&self, opts: &RenderOptions, dt: f32, s: &mut TileScratch) {
+        s.weights.clear();
+        s.keep.clear();
+        for (k, &o) in s.owner.iter().enumerate() {
+            let r = o as usize;
+            let Some(wgt) = s.rounds.absorb(r, s.batch.sigma[k], dt) else {
+                s.weights.push(0.0);
+                continue;
+            };
+            s.weights.push(wgt);
+            if wgt > opts.min_weight {
+                s.keep.push(k as u32);
+            }
+            let key = &mut s.keys[r];
+            if wgt > KEY_WEIGHT {
+                let t = s.sample_t[k];
+                key.first = key.first.min(t);
+                key.last = t;
+            }
+            if wgt > key.best_weight {
+                key.best_weight = wgt;
+                key.best = s.sample_index[k];
+            }
+        }
+    }
+
+    /// Colours of the kept samples, accumulated into their rays.
+    fn shade_round(&self, s: &mut TileScratch) {
+        let keep = std::mem::take(&mut s.keep);
+        if !s.samples.gradients.is_empty() {
+            // Deformed samples see their view direction turned into the canonical frame;
+            // only those whose colour counts pay for the polar decomposition.
+            for &k in &keep {
+                let smp = &s.samples.samples[s.sample_index[k as usize] as usize];
+                if smp.gradient != RaySample::NO_GRADIENT {
+                    s.batch.dirs[k as usize] = canonical_dir(smp, &s.samples.gradients).to_array();
+                }
+            }
+        }
+        self.field.forward_colour_subset(&mut s.batch, &keep);
+        for (j, &k) in keep.iter().enumerate() {
+            let k = k as usize;
+            let r = s.owner[k] as usize;
+            let wgt = s.weights[k];
+            let a = &mut s.acc[r];
+            for c in 0..3 {
+                a[c] += wgt * s.batch.rgb[3 * j + c];
+            }
+            a[3] += wgt;
+            a[4] += wgt * s.sample_t[k];
+        }
+        s.keep = keep;
+    }
+}
