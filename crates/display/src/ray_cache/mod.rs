@@ -47,7 +47,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::{RayJob, RayRecord, RenderedView};
-use selvedge_types::camera::{Aabb, Camera, Projection};
+use selvedge_types::camera::{Aabb, Camera, Projection, Ray};
 
 /// No entry / no job.
 const NONE: u32 = u32::MAX;
@@ -269,6 +269,92 @@ fn image_rect(proj: &Projection, b: &Aabb) -> Option<[f32; 4]> {
     Some([r[0] - 1.0, r[1] - 1.0, r[2] + 1.0, r[3] + 1.0])
 }
 
+/// The cached surface points splatted into the new view: where each lands (continuous
+/// pixel position and distance; NaN where it is not a hit, lies in a dirty box or is not
+/// in front of the camera) and, per pixel, the nearest one landing there (z-test).
+struct Splat {
+    w: usize,
+    h: usize,
+    landed: Vec<([f32; 2], f32)>,
+    zbuf: Vec<f32>,
+    winner: Vec<u32>,
+}
+
+impl Splat {
+    fn new(entries: &[RayRecord], proj: &Projection, boxes: &[Aabb], w: usize, h: usize) -> Self {
+        let landed: Vec<([f32; 2], f32)> = entries
+            .par_iter()
+            .map(|e| {
+                let k = Vec3::from_array(e.key_world);
+                if !e.is_hit() || boxes.iter().any(|b| b.contains(k)) {
+                    return ([f32::NAN; 2], f32::INFINITY);
+                }
+                proj.project(k).unwrap_or(([f32::NAN; 2], f32::INFINITY))
+            })
+            .collect();
+        let mut splat = Splat { w, h, landed, zbuf: vec![f32::INFINITY; w * h], winner: vec![NONE; w * h] };
+        for q in 0..splat.landed.len() {
+            let ([x, y], dist) = splat.landed[q];
+            if let Some(p) = splat.pixel_at(x, y) {
+                if dist < splat.zbuf[p] {
+                    splat.zbuf[p] = dist;
+                    splat.winner[p] = q as u32;
+                }
+            }
+        }
+        splat
+    }
+
+    /// The pixel holding continuous image point (x, y), if inside the image.
+    fn pixel_at(&self, x: f32, y: f32) -> Option<usize> {
+        (x >= 0.0 && y >= 0.0 && x < self.w as f32 && y < self.h as f32)
+            .then(|| (y as usize).min(self.h - 1) * self.w + (x as usize).min(self.w - 1))
+    }
+
+    fn centre(&self, q: usize) -> [f32; 2] {
+        [(q % self.w) as f32 + 0.5, (q / self.w) as f32 + 0.5]
+    }
+
+    /// The entry pixel `p` sees now: the splat that won it, else the inverse warp's fixed
+    /// point — step back from `p` by the motion of the entry currently reached, up to
+    /// `iterations` times, while entries land somewhere.
+    fn source(&self, p: usize, iterations: usize) -> Option<usize> {
+        if self.winner[p] != NONE {
+            return Some(self.winner[p] as usize);
+        }
+        let c = self.centre(p);
+        let (mut cur, mut found) = (p, None);
+        for _ in 0..iterations {
+            let [x, y] = self.landed[cur].0;
+            if x.is_nan() {
+                break;
+            }
+            let cc = self.centre(cur);
+            let Some(next) = self.pixel_at(c[0] - (x - cc[0]), c[1] - (y - cc[1])) else { break };
+            if self.landed[next].0[0].is_nan() {
+                break;
+            }
+            cur = next;
+            found = Some(next);
+        }
+        found
+    }
+
+    /// The nearest splatted surface distance in the 3×3 pixels around (i, j).
+    fn nearest_around(&self, i: usize, j: usize) -> f32 {
+        let mut near = f32::INFINITY;
+        for dj in -1i64..=1 {
+            for di in -1i64..=1 {
+                let (x, y) = (i as i64 + di, j as i64 + dj);
+                if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
+                    near = near.min(self.zbuf[y as usize * self.w + x as usize]);
+                }
+            }
+        }
+        near
+    }
+}
+
 /// One pixel's decision.
 #[derive(Debug, Clone, Copy)]
 enum Decision {
@@ -447,129 +533,77 @@ impl RayCache {
     /// prediction per pixel.
     fn decide_moved(&self, model: &NerfModel, camera: &Camera, proj: &Projection, boxes: &[Aabb]) -> Vec<Decision> {
         let (w, h) = (camera.width as usize, camera.height as usize);
-        let n = w * h;
-        // Where each cached surface point lands in the new view (NaN: nowhere, or its
-        // fabric changed), and the nearest one per pixel.
-        let landed: Vec<([f32; 2], f32)> = self
-            .entries
-            .par_iter()
-            .map(|e| {
-                let k = Vec3::from_array(e.key_world);
-                if !e.is_hit() || boxes.iter().any(|b| b.contains(k)) {
-                    return ([f32::NAN; 2], f32::INFINITY);
-                }
-                proj.project(k).unwrap_or(([f32::NAN; 2], f32::INFINITY))
-            })
-            .collect();
-        let mut zbuf = vec![f32::INFINITY; n];
-        let mut winner = vec![NONE; n];
-        for (q, &([x, y], dist)) in landed.iter().enumerate() {
-            if !(x >= 0.0 && y >= 0.0 && x < w as f32 && y < h as f32) {
-                continue;
-            }
-            let p = (y as usize).min(h - 1) * w + (x as usize).min(w - 1);
-            if dist < zbuf[p] {
-                zbuf[p] = dist;
-                winner[p] = q as u32;
-            }
-        }
-        let grid = &model.field.grid;
-        let step = model.march_params().step;
-        let cfg = self.config;
-        let footprint = 1.0 / camera.fx.abs().min(camera.fy.abs());
-        let centre = |q: usize| [(q % w) as f32 + 0.5, (q / w) as f32 + 0.5];
-        let pixel_at = |x: f32, y: f32| -> Option<usize> {
-            (x >= 0.0 && y >= 0.0 && x < w as f32 && y < h as f32)
-                .then(|| (y as usize).min(h - 1) * w + (x as usize).min(w - 1))
-        };
-        let sl = self.sig_len;
-        (0..n)
+        let splat = Splat::new(&self.entries, proj, boxes, w, h);
+        let iterations = self.config.fixed_point_iterations.max(1) as usize;
+        (0..w * h)
             .into_par_iter()
             .map(|p| {
-                let (i, j) = (p % w, p / w);
-                let ray = camera.pixel_ray(i as u32, j as u32);
+                let ray = camera.pixel_ray((p % w) as u32, (p / w) as u32);
                 if hits_any(&ray, boxes) {
                     return Decision::Full(Why::Dirty);
                 }
-                // The entry this pixel sees now: the splat that won it, else the inverse
-                // warp's fixed point from its own entry.
-                let mut q = winner[p];
-                if q == NONE {
-                    let c = centre(p);
-                    let mut cur = p;
-                    for _ in 0..cfg.fixed_point_iterations.max(1) {
-                        let [x, y] = landed[cur].0;
-                        if x.is_nan() {
-                            break;
-                        }
-                        let cc = centre(cur);
-                        let Some(next) = pixel_at(c[0] - (x - cc[0]), c[1] - (y - cc[1])) else { break };
-                        if landed[next].0[0].is_nan() {
-                            break;
-                        }
-                        cur = next;
-                        q = next as u32;
-                    }
+                match splat.source(p, iterations) {
+                    Some(q) => self.accept(model, camera, &splat, &ray, p, q),
+                    None => Decision::Full(Why::Unsourced),
                 }
-                if q == NONE {
-                    return Decision::Full(Why::Unsourced);
-                }
-                let qi = q as usize;
-                let e = &self.entries[qi];
-                if cfg.border_guard {
-                    let [x, y] = landed[qi].0;
-                    let cq = centre(qi);
-                    let guard = (x - cq[0]).abs().max((y - cq[1]).abs()).ceil() + 1.0;
-                    let (fi, fj) = (i as f32, j as f32);
-                    if !(fi >= guard && fj >= guard && fi < w as f32 - guard && fj < h as f32 - guard) {
-                        return Decision::Full(Why::Border);
-                    }
-                }
-                // The new ray's closest approach to the entry's key point.
-                let key = Vec3::from_array(e.key_world);
-                let t_pred = (key - ray.origin).dot(ray.dir);
-                let ahead = t_pred > 0.0; // false for NaN too
-                if !ahead {
-                    return Decision::Full(Why::Miss);
-                }
-                let closest = ray.at(t_pred);
-                let miss = (closest - key).length();
-                let close_enough = miss <= cfg.max_miss_px * footprint * t_pred;
-                if !close_enough {
-                    return Decision::Full(Why::Miss);
-                }
-                // Does the predicted canonical point read the entries the cached one did?
-                let predicted = Vec3::from_array(e.key_canonical) + (closest - key);
-                let mut sig = [0f32; SIGNATURE_MAX];
-                signature(grid, model.cube.to_unit(predicted), &mut sig[..sl]);
-                let similar = cosine(&sig[..sl], &self.signatures[qi * sl..(qi + 1) * sl]) >= cfg.min_cosine;
-                if !similar {
-                    return Decision::Full(Why::Signature);
-                }
-                let shift = t_pred - e.depth;
-                let margin = cfg.margin_steps * step + shift.abs() + 2.0 * miss;
-                let mut a = e.interval[0] + shift - margin;
-                let b = e.interval[1] + shift + margin;
-                // A nearer cached surface splatted beside this pixel may now cover it.
-                let mut near = f32::INFINITY;
-                for dj in -1i64..=1 {
-                    for di in -1i64..=1 {
-                        let (x, y) = (i as i64 + di, j as i64 + dj);
-                        if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
-                            near = near.min(zbuf[y as usize * w + x as usize]);
-                        }
-                    }
-                }
-                let extended = near < a;
-                if extended {
-                    a = near - margin;
-                }
-                if !(a.is_finite() && b.is_finite()) {
-                    return Decision::Full(Why::Miss);
-                }
-                Decision::Repair { source: q, a: a.max(0.0), b, extended }
             })
             .collect()
+    }
+
+    /// Whether pixel `p` (ray `ray`) may repair from entry `q`: away from the image
+    /// border by the entry's own shift, the new ray passing close to the cached key point,
+    /// the predicted canonical point reading the same hash entries (signature cosine);
+    /// then the interval to march, the cached one shifted and widened, extended to a nearer
+    /// surface splatted beside the pixel.
+    fn accept(&self, model: &NerfModel, camera: &Camera, splat: &Splat, ray: &Ray, p: usize, q: usize) -> Decision {
+        let cfg = self.config;
+        let (w, h) = (splat.w as f32, splat.h as f32);
+        let (i, j) = (p % splat.w, p / splat.w);
+        let e = &self.entries[q];
+        if cfg.border_guard {
+            let [x, y] = splat.landed[q].0;
+            let cq = splat.centre(q);
+            let guard = (x - cq[0]).abs().max((y - cq[1]).abs()).ceil() + 1.0;
+            let (fi, fj) = (i as f32, j as f32);
+            if !(fi >= guard && fj >= guard && fi < w - guard && fj < h - guard) {
+                return Decision::Full(Why::Border);
+            }
+        }
+        // The new ray's closest approach to the entry's key point.
+        let key = Vec3::from_array(e.key_world);
+        let t_pred = (key - ray.origin).dot(ray.dir);
+        let ahead = t_pred > 0.0; // false for NaN too
+        if !ahead {
+            return Decision::Full(Why::Miss);
+        }
+        let closest = ray.at(t_pred);
+        let miss = (closest - key).length();
+        let footprint = 1.0 / camera.fx.abs().min(camera.fy.abs());
+        if miss > cfg.max_miss_px * footprint * t_pred {
+            return Decision::Full(Why::Miss);
+        }
+        // Does the predicted canonical point read the entries the cached one did?
+        let sl = self.sig_len;
+        let predicted = Vec3::from_array(e.key_canonical) + (closest - key);
+        let mut sig = [0f32; SIGNATURE_MAX];
+        signature(&model.field.grid, model.cube.to_unit(predicted), &mut sig[..sl]);
+        if cosine(&sig[..sl], &self.signatures[q * sl..(q + 1) * sl]) < cfg.min_cosine {
+            return Decision::Full(Why::Signature);
+        }
+        let shift = t_pred - e.depth;
+        let margin = cfg.margin_steps * model.march_params().step + shift.abs() + 2.0 * miss;
+        let mut a = e.interval[0] + shift - margin;
+        let b = e.interval[1] + shift + margin;
+        // A nearer cached surface splatted beside this pixel may now cover it.
+        let near = splat.nearest_around(i, j);
+        let extended = near < a;
+        if extended {
+            a = near - margin;
+        }
+        if !(a.is_finite() && b.is_finite()) {
+            return Decision::Full(Why::Miss);
+        }
+        Decision::Repair { source: q as u32, a: a.max(0.0), b, extended }
     }
 
     /// Job indices of `plan`'s repairs whose records moved the opacity by more than
