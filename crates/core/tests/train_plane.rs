@@ -143,3 +143,47 @@ fn trains_renders_and_scores_above_a_floor_deterministically() {
         assert_ne!(again.field.colour.params, other.field.colour.params);
     });
 }
+
+/// A step budget ends at exactly that step, on a virtual clock the held-out view is scored
+/// at every interval boundary and once at the end, and the run equals stepping by hand.
+#[test]
+fn a_budgeted_run_scores_its_holdout_and_equals_stepping_by_hand() {
+    use selvedge_core::train::{train_within, Budget, Holdout, TrainEvent};
+    use selvedge_types::{Clock, VirtualClock};
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool");
+    pool.install(|| {
+        let train_set = dataset(6, 24, 0);
+        let test_set = dataset(1, 24, 1);
+        let frame = &test_set.frames[0];
+        let holdout = Holdout { camera: frame.camera, truth: frame.image.clone(), every_s: 0.004 };
+        let aabb = train_set.aabb.expect("box");
+        let cfg = TrainConfig { samples_per_batch: 1 << 12, occupancy_warmup: 16, ..TrainConfig::default() };
+        let mut trainer = Trainer::new(NerfModel::new(config(), aabb, 3), &train_set, cfg, 3);
+        // A clock that moves 1 ms per reading: the run sees time pass without a wall clock.
+        struct Ticking(VirtualClock);
+        impl Clock for Ticking {
+            fn now(&self) -> selvedge_types::Timestamp {
+                self.0.advance(1_000_000);
+                self.0.now()
+            }
+        }
+        let clock = Ticking(VirtualClock::new());
+        let (mut steps, mut scores) = (0, 0);
+        let out = train_within(&mut trainer, Budget::Steps(30), Some(&holdout), &clock, |e| match e {
+            TrainEvent::Step { .. } => steps += 1,
+            TrainEvent::Holdout(_) => scores += 1,
+        });
+        assert_eq!((out.steps, steps), (30, 30));
+        assert!(scores >= 3, "{scores} held-out scores");
+        assert_eq!(out.curve.len(), scores + 1, "the final score ends the curve");
+        let last = out.holdout_psnr_db.expect("a held-out view was given");
+        assert_eq!(out.curve.last().map(|c| c.holdout_psnr_db), Some(last));
+        assert!(last.is_finite() && out.rays > 0 && out.samples > 0 && out.marched >= out.samples);
+        // The same steps taken by hand give the same model.
+        let mut by_hand = Trainer::new(NerfModel::new(config(), aabb, 3), &train_set, cfg, 3);
+        for s in 0..30 {
+            by_hand.step(s as f32 / 30.0);
+        }
+        assert_eq!(by_hand.model().field.grid.params, trainer.model().field.grid.params);
+    });
+}

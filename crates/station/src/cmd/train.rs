@@ -7,12 +7,10 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
-use selvedge_core::metrics::psnr;
-use selvedge_core::render::RenderOptions;
 use selvedge_core::rgba::RgbaImage;
-use selvedge_core::train::Trainer;
+use selvedge_core::train::{train_within, Budget, CurvePoint, Holdout, TrainEvent, Trainer};
 use selvedge_core::{ModelConfig, NerfModel, TrainConfig};
-use selvedge_types::{Clock, MonotonicClock};
+use selvedge_types::MonotonicClock;
 use std::path::PathBuf;
 
 /// Arguments of `selvedge train`.
@@ -42,17 +40,6 @@ pub struct TrainArgs {
     /// Print JSON lines (progress, then a summary) instead of a progress bar.
     #[arg(long)]
     pub json: bool,
-}
-
-/// One point of the training curve.
-#[derive(Debug, Clone, serde::Serialize)]
-pub struct CurvePoint {
-    /// Training seconds (evaluation time excluded).
-    pub seconds: f64,
-    /// Steps so far.
-    pub step: u32,
-    /// Held-out PSNR of the first held-out view, on white.
-    pub holdout_psnr_db: f64,
 }
 
 /// What a training run did.
@@ -112,14 +99,12 @@ fn load_holdout(dir: &std::path::Path, split: &str) -> Option<(selvedge_types::c
 
 /// Runs the command.
 pub fn run(a: TrainArgs) -> Result<TrainSummary> {
-    if a.seconds.is_none() && a.steps.is_none() {
-        bail!("give a budget: --seconds S or --steps N");
-    }
-    if let Some(s) = a.seconds {
-        if !(s > 0.0 && s.is_finite()) {
-            bail!("--seconds {s}: must be a positive number");
-        }
-    }
+    let budget = match (a.seconds, a.steps) {
+        (Some(s), _) if !(s > 0.0 && s.is_finite()) => bail!("--seconds {s}: must be a positive number"),
+        (Some(s), _) => Budget::Seconds(s),
+        (None, Some(n)) => Budget::Steps(n),
+        (None, None) => bail!("give a budget: --seconds S or --steps N"),
+    };
     let clock = MonotonicClock::new();
     let data = Dataset::load(&a.data, "train")
         .with_context(|| format!("loading the training split of {}", a.data.display()))?;
@@ -129,7 +114,8 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
     let aabb = data.aabb.with_context(|| {
         format!("{}: could not determine the scene box (add \"aabb\" or \"aabb_scale\")", data.json_path.display())
     })?;
-    let holdout = load_holdout(&a.data, &a.holdout);
+    let holdout =
+        load_holdout(&a.data, &a.holdout).map(|(camera, truth)| Holdout { camera, truth, every_s: a.eval_every });
     let cameras: Vec<_> = data.frames.iter().map(|f| f.camera).collect();
     let config = ModelConfig::for_scene(&aabb, &cameras);
     let model = NerfModel::new(config, aabb, a.seed);
@@ -145,92 +131,57 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
         );
         b
     };
-    let t_start = clock.now();
-    let mut eval_time = 0.0;
-    let mut last_eval = 0.0;
-    let (mut rays, mut samples, mut marched) = (0u64, 0u64, 0u64);
-    let mut curve = Vec::new();
-    let mut last_loss = 0.0;
-    let mut ema_mse: Option<f32> = None;
-    let holdout_psnr = |m: &NerfModel| -> Option<f64> {
-        let (camera, truth) = holdout.as_ref()?;
-        let v = m.render_view(camera, &RenderOptions::default());
-        let img = RgbaImage::from_rgba_f32(v.width, v.height, &v.rgba).ok()?;
-        psnr(&truth.composite([1.0; 3]), &img.composite([1.0; 3])).ok()
-    };
-    loop {
-        let elapsed = clock.now().seconds_since(t_start) - eval_time;
-        let progress = match (a.seconds, a.steps) {
-            (Some(s), _) => elapsed / s,
-            (None, Some(n)) => trainer.steps() as f64 / n.max(1) as f64,
-            (None, None) => 1.0,
-        };
-        if progress >= 1.0 {
-            break;
-        }
-        let st = trainer.step(progress as f32);
-        rays += st.rays as u64;
-        samples += st.samples as u64;
-        marched += st.marched as u64;
-        last_loss = st.loss;
-        let m = ema_mse.map_or(st.mse, |e| 0.95 * e + 0.05 * st.mse);
-        ema_mse = Some(m);
-        let elapsed = clock.now().seconds_since(t_start) - eval_time;
-        if holdout.is_some() && elapsed - last_eval >= a.eval_every {
-            let t0 = clock.now();
-            if let Some(p) = holdout_psnr(trainer.model()) {
-                curve.push(CurvePoint { seconds: elapsed, step: st.step, holdout_psnr_db: p });
-                if a.json {
-                    print_json(
-                        &serde_json::json!({"event": "holdout", "seconds": elapsed, "step": st.step, "psnr_db": p}),
-                    )?;
-                }
+    let mut held_out = None;
+    let mut printed = Ok(());
+    let outcome = train_within(&mut trainer, budget, holdout.as_ref(), &clock, |event| match *event {
+        TrainEvent::Holdout(point) => {
+            held_out = Some(point.holdout_psnr_db);
+            if a.json && printed.is_ok() {
+                printed = print_json(&serde_json::json!({"event": "holdout", "seconds": point.seconds,
+                    "step": point.step, "psnr_db": point.holdout_psnr_db}));
             }
-            eval_time += clock.now().seconds_since(t0);
-            last_eval = elapsed;
         }
-        if st.step % 10 == 0 {
-            let sps = samples as f64 / elapsed.max(1e-9);
-            let train_psnr = -10.0 * (m.max(1e-12) as f64).log10();
-            let hold = curve.last().map(|c| format!(" held-out {:.2} dB", c.holdout_psnr_db)).unwrap_or_default();
+        TrainEvent::Step { stats: st, progress, seconds, train_psnr_db, samples_per_second, rays_per_second } => {
+            if st.step % 10 != 0 {
+                return;
+            }
+            let hold = held_out.map(|p| format!(" held-out {p:.2} dB")).unwrap_or_default();
             bar.set_position((progress * 1000.0) as u64);
             bar.set_message(format!(
                 "step {} loss {:.5} train {:.2} dB{} | {:.2} M samples/s, {:.0} k rays/s, {:.1} spr, occ {:.1}%",
                 st.step,
                 st.loss,
-                train_psnr,
+                train_psnr_db,
                 hold,
-                sps / 1e6,
-                rays as f64 / elapsed.max(1e-9) / 1e3,
+                samples_per_second / 1e6,
+                rays_per_second / 1e3,
                 st.samples as f64 / st.rays.max(1) as f64,
                 st.occupied * 100.0
             ));
-            if a.json && st.step % 100 == 0 {
-                print_json(&serde_json::json!({
-                    "event": "progress", "step": st.step, "seconds": elapsed, "loss": st.loss,
-                    "train_psnr_db": train_psnr, "samples_per_second": sps, "lr": st.lr
-                }))?;
+            if a.json && st.step % 100 == 0 && printed.is_ok() {
+                printed = print_json(&serde_json::json!({
+                    "event": "progress", "step": st.step, "seconds": seconds, "loss": st.loss,
+                    "train_psnr_db": train_psnr_db, "samples_per_second": samples_per_second, "lr": st.lr
+                }));
             }
         }
-    }
+    });
+    printed?;
     bar.finish_and_clear();
-    let seconds = clock.now().seconds_since(t_start) - eval_time;
     let model = trainer.model();
-    let final_psnr = holdout_psnr(model);
-    if let Some(p) = final_psnr {
-        curve.push(CurvePoint { seconds, step: trainer.steps(), holdout_psnr_db: p });
-    }
+    let seconds = outcome.seconds;
+    let final_psnr = outcome.holdout_psnr_db;
     let summary = TrainSummary {
         model: a.out.clone(),
-        steps: trainer.steps(),
+        steps: outcome.steps,
         seconds,
-        rays_per_second: rays as f64 / seconds.max(1e-9),
-        samples_per_second: samples as f64 / seconds.max(1e-9),
-        marched_per_second: marched as f64 / seconds.max(1e-9),
+        rays_per_second: outcome.rays as f64 / seconds.max(1e-9),
+        samples_per_second: outcome.samples as f64 / seconds.max(1e-9),
+        marched_per_second: outcome.marched as f64 / seconds.max(1e-9),
         parameters,
-        loss: last_loss,
+        loss: outcome.loss,
         holdout_psnr_db: final_psnr,
-        curve,
+        curve: outcome.curve,
         peak_rss_mib: peak_rss_mib(),
     };
     if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
