@@ -1,5 +1,5 @@
 //! The wgpu renderer against the CPU reference renderer on the same model: PSNR ≥ 120 dB
-//! (DESIGN §6, issue 5). Runs on whatever Vulkan adapter there is — lavapipe in CI; no
+//! (DESIGN §6). Runs on whatever Vulkan adapter there is — lavapipe in CI; no
 //! adapter is a failure that says how to install one, never a skip.
 
 use glam::Vec3;

@@ -1,4 +1,4 @@
-//! Synthetic gestures → device recordings with exact ground truth (DESIGN §1, issue 4).
+//! Synthetic gestures → device recordings with exact ground truth (DESIGN §1).
 //!
 //! A [`GestureScript`] (TOML) lists timed touch actions in normalised screen coordinates
 //! (x, y in [0, 1], y down, as the digitizer's logical range runs) and IMU actions.
