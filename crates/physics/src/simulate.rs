@@ -208,26 +208,12 @@ pub fn changed_region(old: &DisplacementField, new: &DisplacementField, epsilon:
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Material, PointLoad, Prestress, Sheet, SheetMesh};
-    use selvedge_types::materials::MaterialValues;
-    use selvedge_types::scene::{BoundarySpec, EdgeCondition};
+    use crate::tests::{hanging, material};
+    use crate::PointLoad;
 
     /// A 0.6 × 0.8 m silk-like sheet pinned along its top edge, on a coarse mesh.
     fn press_solver() -> SheetSolver {
-        let values = MaterialValues {
-            young_modulus_pa: 1e8,
-            poisson_ratio: 0.3,
-            areal_density_kg_m2: 0.06,
-            thickness_m: 2e-4,
-            bending_rigidity_n_m: Some(1e-5),
-            damping_ratio: 0.05,
-        };
-        let material = Material::new(values).unwrap_or_else(|e| panic!("{e}"));
-        let boundary = BoundarySpec { t_max: EdgeCondition::Pinned, ..Default::default() };
-        let mut sheet = Sheet { size: [0.6, 0.8], boundary, material, prestress: Prestress::NONE };
-        sheet.prestress = sheet.gravity_prestress([0.0, 0.0], [0.0, -9.81]);
-        let mesh = SheetMesh::with_long_side(10, sheet.size);
-        SheetSolver::new(sheet, mesh).unwrap_or_else(|e| panic!("{e}"))
+        hanging([0.6, 0.8], material(1e8, 0.3, 0.06, 2e-4, Some(1e-5), 0.05), 10)
     }
 
     #[test]

@@ -8,7 +8,7 @@ use super::*;
 
 use EdgeCondition::{Clamped, Free, Pinned, SimplySupported};
 
-fn material(e: f64, nu: f64, rho: f64, h: f64, b: Option<f64>, zeta: f64) -> Material {
+pub(crate) fn material(e: f64, nu: f64, rho: f64, h: f64, b: Option<f64>, zeta: f64) -> Material {
     Material::new(MaterialValues {
         young_modulus_pa: e,
         poisson_ratio: nu,
@@ -32,7 +32,15 @@ fn sheet(size: [f64; 2], boundary: BoundarySpec, material: Material, prestress: 
     Sheet { size, boundary, material, prestress }
 }
 
-fn solver(sheet: Sheet, n: usize) -> SheetSolver {
+/// A sheet of `size` hanging from its pinned top edge under gravity, on `n` elements.
+pub(crate) fn hanging(size: [f64; 2], material: Material, n: usize) -> SheetSolver {
+    let boundary = BoundarySpec { t_max: Pinned, ..Default::default() };
+    let mut sh = sheet(size, boundary, material, Prestress::NONE);
+    sh.prestress = sh.gravity_prestress([0.0, 0.0], [0.0, -9.81]);
+    solver(sh, n)
+}
+
+pub(crate) fn solver(sheet: Sheet, n: usize) -> SheetSolver {
     let mesh = SheetMesh::with_long_side(n, sheet.size);
     SheetSolver::new(sheet, mesh).unwrap_or_else(|e| panic!("{e}"))
 }

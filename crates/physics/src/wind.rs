@@ -144,9 +144,8 @@ pub fn add_wind_forces(wind: &Wind, patterns: &[[f64; 3]], time_s: f64, out: &mu
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Material, Prestress, Sheet, SheetMesh, SheetSolver, Simulation, SimulationConfig};
-    use selvedge_types::materials::MaterialValues;
-    use selvedge_types::scene::{BoundarySpec, EdgeCondition};
+    use crate::tests::{hanging, material};
+    use crate::{SheetSolver, Simulation, SimulationConfig};
 
     const LEVELS: [WindLevel; 3] = [WindLevel::Low, WindLevel::Medium, WindLevel::High];
 
@@ -229,19 +228,7 @@ mod tests {
     /// The generator's hanging wool tapestry (1.0 × 1.4 m, pinned top edge, gravity
     /// prestress, ζ = 0.03), the sheet the documented swings refer to.
     fn tapestry() -> SheetSolver {
-        let values = MaterialValues {
-            young_modulus_pa: 2.0e7,
-            poisson_ratio: 0.3,
-            areal_density_kg_m2: 0.45,
-            thickness_m: 1.5e-3,
-            bending_rigidity_n_m: Some(5.0e-5),
-            damping_ratio: 0.03,
-        };
-        let material = Material::new(values).unwrap_or_else(|e| panic!("{e}"));
-        let boundary = BoundarySpec { t_max: EdgeCondition::Pinned, ..Default::default() };
-        let mut sheet = Sheet { size: [1.0, 1.4], boundary, material, prestress: Prestress::NONE };
-        sheet.prestress = sheet.gravity_prestress([0.0, 0.0], [0.0, -9.81]);
-        SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(24, sheet.size)).unwrap_or_else(|e| panic!("{e}"))
+        hanging([1.0, 1.4], material(2.0e7, 0.3, 0.45, 1.5e-3, Some(5.0e-5), 0.03), 24)
     }
 
     #[test]
