@@ -51,6 +51,59 @@ pub fn fit_sheet(
     let n = opts.grid.clamp(8, 512);
     let size = aabb.size();
     let cell = size / n as f32;
+    let occupied = occupied_samples(density, aabb, n, opts.threshold)?;
+    let plane = Plane::fit(&occupied, facing);
+    let (origin, width, height) = plane.extent(&occupied)?;
+    // Height field: one node line per grid node, the rendered depth along the normal.
+    let long = width.max(height);
+    let nodes_long = opts.nodes.max(3);
+    let nx = ((nodes_long as f64 - 1.0) * width / long).round() as usize + 1;
+    let ny = ((nodes_long as f64 - 1.0) * height / long).round() as usize + 1;
+    let reach = (3.0 * plane.thickness_variance.max(0.0).sqrt())
+        .max(2.0 * cell.max_element() as f64)
+        .min(0.5 * size.max_element() as f64);
+    let (mut offset, mut spread) = surface_offsets(density, &plane, origin, [width, height], [nx, ny], reach);
+    fill_missing(&mut offset, nx, ny);
+    // Put the plane through the mean surface: offsets then have zero mean.
+    let mean = offset.iter().sum::<f64>() / offset.len() as f64;
+    offset.iter_mut().for_each(|x| *x -= mean);
+    let origin = origin + plane.normal * mean as f32;
+    spread.sort_by(f64::total_cmp);
+    let p95 = spread.get((spread.len() as f64 * 0.95) as usize).copied().unwrap_or(0.0);
+    let band = (2.0 * p95 + 0.005).max(0.01);
+    let rest = DisplacementField::from_fn(nx, ny, width, height, |s, t| {
+        let i = ((s / width) * (nx - 1) as f64).round() as usize;
+        let j = ((t / height) * (ny - 1) as f64).round() as usize;
+        [0.0, 0.0, offset[i.min(nx - 1) + j.min(ny - 1) * nx]]
+    })
+    .map_err(PhysicsError::Scene)?;
+    let rms = (offset.iter().map(|x| x * x).sum::<f64>() / offset.len() as f64).sqrt();
+    let v = |x: Vec3| [x.x as f64, x.y as f64, x.z as f64];
+    Ok(FittedSheet {
+        sheet: SheetSpec {
+            width_m: width,
+            height_m: height,
+            origin_m: v(origin),
+            s_axis: v(plane.s_axis),
+            t_axis: v(plane.t_axis),
+            band_m: band,
+            rest_offset: Some("rest_offset.csv".into()),
+        },
+        rest_offset: rest,
+        occupied: occupied.len(),
+        rms_offset_m: rms,
+    })
+}
+
+/// The centres of an `n`³ grid of cells over `aabb` whose density exceeds `threshold`,
+/// each with its density (capped at 100 × threshold) as weight.
+fn occupied_samples(
+    density: &(dyn Fn(&[Vec3]) -> Vec<f32> + Sync),
+    aabb: &Aabb,
+    n: usize,
+    threshold: f32,
+) -> Result<Vec<(Vec3, f64)>, PhysicsError> {
+    let cell = aabb.size() / n as f32;
     let mut pts = Vec::with_capacity(n * n);
     let mut occupied: Vec<(Vec3, f64)> = Vec::new();
     for k in 0..n {
@@ -62,8 +115,8 @@ pub fn fit_sheet(
         }
         let sigma = density(&pts);
         for (p, s) in pts.iter().zip(sigma) {
-            if s.is_finite() && s > opts.threshold {
-                occupied.push((*p, s.min(100.0 * opts.threshold) as f64));
+            if s.is_finite() && s > threshold {
+                occupied.push((*p, s.min(100.0 * threshold) as f64));
             }
         }
     }
@@ -71,72 +124,102 @@ pub fn fit_sheet(
         return Err(PhysicsError::Unsupported(format!(
             "only {} samples of the scene box have density above {}: the model shows no sheet to fit",
             occupied.len(),
-            opts.threshold
+            threshold
         )));
     }
-    // Weighted centroid and covariance.
-    let wsum: f64 = occupied.iter().map(|o| o.1).sum();
-    let mut c = [0.0f64; 3];
-    for (p, w) in &occupied {
-        for a in 0..3 {
-            c[a] += w * p[a] as f64 / wsum;
-        }
-    }
-    let mut cov = [[0.0f64; 3]; 3];
-    for (p, w) in &occupied {
-        let d = [p.x as f64 - c[0], p.y as f64 - c[1], p.z as f64 - c[2]];
-        for a in 0..3 {
-            for b in 0..3 {
-                cov[a][b] += w * d[a] * d[b] / wsum;
+    Ok(occupied)
+}
+
+/// The weighted principal plane of the occupied samples.
+struct Plane {
+    centre: Vec3,
+    normal: Vec3,
+    s_axis: Vec3,
+    t_axis: Vec3,
+    /// Weighted variance along the normal (the sheet's apparent thickness squared).
+    thickness_variance: f64,
+}
+
+impl Plane {
+    /// Through the weighted centroid, normal the covariance's least direction turned
+    /// towards `facing` (else +z), t the in-plane direction closest to world +y.
+    fn fit(occupied: &[(Vec3, f64)], facing: Option<Vec3>) -> Self {
+        let wsum: f64 = occupied.iter().map(|o| o.1).sum();
+        let mut c = [0.0f64; 3];
+        for (p, w) in occupied {
+            for a in 0..3 {
+                c[a] += w * p[a] as f64 / wsum;
             }
         }
-    }
-    let (evals, evecs) = symmetric_eigen3(cov);
-    let mut normal = Vec3::from_array(evecs[0].map(|x| x as f32)).normalize();
-    let centre = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32);
-    let towards = facing.map_or(Vec3::Z, |f| f - centre);
-    if normal.dot(towards) < 0.0 {
-        normal = -normal;
-    }
-    let up = Vec3::Y - normal * normal.dot(Vec3::Y);
-    let t_axis =
-        if up.length() > 0.3 { up.normalize() } else { Vec3::from_array(evecs[2].map(|x| x as f32)).normalize() };
-    let s_axis = t_axis.cross(normal).normalize();
-    // Extent from weighted 0.5 % / 99.5 % percentiles of the in-plane coordinates.
-    let coords: Vec<(f64, f64, f64)> = occupied
-        .iter()
-        .map(|(p, w)| (((*p - centre).dot(s_axis)) as f64, ((*p - centre).dot(t_axis)) as f64, *w))
-        .collect();
-    let pct = |sel: &dyn Fn(&(f64, f64, f64)) -> f64, q: f64| {
-        let mut v: Vec<(f64, f64)> = coords.iter().map(|x| (sel(x), x.2)).collect();
-        v.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let target = q * wsum;
-        let mut acc = 0.0;
-        for (x, w) in &v {
-            acc += w;
-            if acc >= target {
-                return *x;
+        let mut cov = [[0.0f64; 3]; 3];
+        for (p, w) in occupied {
+            let d = [p.x as f64 - c[0], p.y as f64 - c[1], p.z as f64 - c[2]];
+            for a in 0..3 {
+                for b in 0..3 {
+                    cov[a][b] += w * d[a] * d[b] / wsum;
+                }
             }
         }
-        v.last().map_or(0.0, |x| x.0)
-    };
-    let (s_lo, s_hi) = (pct(&|x| x.0, 0.001), pct(&|x| x.0, 0.999));
-    let (t_lo, t_hi) = (pct(&|x| x.1, 0.001), pct(&|x| x.1, 0.999));
-    let (width, height) = (s_hi - s_lo, t_hi - t_lo);
-    if !(width > 0.0 && height > 0.0) {
-        return Err(PhysicsError::Unsupported("the dense region has no extent in a plane".into()));
+        let (evals, evecs) = symmetric_eigen3(cov);
+        let mut normal = Vec3::from_array(evecs[0].map(|x| x as f32)).normalize();
+        let centre = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32);
+        let towards = facing.map_or(Vec3::Z, |f| f - centre);
+        if normal.dot(towards) < 0.0 {
+            normal = -normal;
+        }
+        let up = Vec3::Y - normal * normal.dot(Vec3::Y);
+        let t_axis =
+            if up.length() > 0.3 { up.normalize() } else { Vec3::from_array(evecs[2].map(|x| x as f32)).normalize() };
+        let s_axis = t_axis.cross(normal).normalize();
+        Plane { centre, normal, s_axis, t_axis, thickness_variance: evals[0] }
     }
-    let origin = centre + s_axis * s_lo as f32 + t_axis * t_lo as f32;
-    // Height field: density-weighted mean offset along the normal per node.
-    let long = width.max(height);
-    let nodes_long = opts.nodes.max(3);
-    let nx = ((nodes_long as f64 - 1.0) * width / long).round() as usize + 1;
-    let ny = ((nodes_long as f64 - 1.0) * height / long).round() as usize + 1;
-    let reach =
-        (3.0 * evals[0].max(0.0).sqrt()).max(2.0 * cell.max_element() as f64).min(0.5 * size.max_element() as f64);
-    // Along each node's normal line, from the front: the depth where the accumulated
-    // opacity crosses ½ (a rendered depth), not the density's mean — a radiance field
-    // leaves whatever it likes behind an opaque surface, which no camera sees.
+
+    /// The sheet's origin (material point (0, 0)), width and height from the weighted
+    /// 0.1 % / 99.9 % percentiles of the in-plane coordinates.
+    fn extent(&self, occupied: &[(Vec3, f64)]) -> Result<(Vec3, f64, f64), PhysicsError> {
+        let wsum: f64 = occupied.iter().map(|o| o.1).sum();
+        let coords: Vec<(f64, f64, f64)> = occupied
+            .iter()
+            .map(|(p, w)| {
+                (((*p - self.centre).dot(self.s_axis)) as f64, ((*p - self.centre).dot(self.t_axis)) as f64, *w)
+            })
+            .collect();
+        let pct = |sel: &dyn Fn(&(f64, f64, f64)) -> f64, q: f64| {
+            let mut v: Vec<(f64, f64)> = coords.iter().map(|x| (sel(x), x.2)).collect();
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let target = q * wsum;
+            let mut acc = 0.0;
+            for (x, w) in &v {
+                acc += w;
+                if acc >= target {
+                    return *x;
+                }
+            }
+            v.last().map_or(0.0, |x| x.0)
+        };
+        let (s_lo, s_hi) = (pct(&|x| x.0, 0.001), pct(&|x| x.0, 0.999));
+        let (t_lo, t_hi) = (pct(&|x| x.1, 0.001), pct(&|x| x.1, 0.999));
+        let (width, height) = (s_hi - s_lo, t_hi - t_lo);
+        if !(width > 0.0 && height > 0.0) {
+            return Err(PhysicsError::Unsupported("the dense region has no extent in a plane".into()));
+        }
+        Ok((self.centre + self.s_axis * s_lo as f32 + self.t_axis * t_lo as f32, width, height))
+    }
+}
+
+/// Along each node's normal line (within ±`reach` of the plane), from the front: the
+/// offset where the accumulated opacity crosses ½ (a rendered depth, not the density's
+/// mean — a radiance field leaves whatever it likes behind an opaque surface, which no
+/// camera sees); NaN where it never does. Also the half-width between the 5 % and 95 %
+/// crossings of every node that has both (how thick the surface looks).
+fn surface_offsets(
+    density: &(dyn Fn(&[Vec3]) -> Vec<f32> + Sync),
+    plane: &Plane,
+    origin: Vec3,
+    [width, height]: [f64; 2],
+    [nx, ny]: [usize; 2],
+    reach: f64,
+) -> (Vec<f64>, Vec<f64>) {
     let steps = 256;
     let dc = 2.0 * reach / steps as f64;
     let mut offset = vec![f64::NAN; nx * ny];
@@ -145,11 +228,11 @@ pub fn fit_sheet(
     for j in 0..ny {
         for i in 0..nx {
             let (s, t) = (width * i as f64 / (nx - 1).max(1) as f64, height * j as f64 / (ny - 1).max(1) as f64);
-            let base = origin + s_axis * s as f32 + t_axis * t as f32;
+            let base = origin + plane.s_axis * s as f32 + plane.t_axis * t as f32;
             line.clear();
             for k in 0..steps {
                 let c = reach - dc * (k as f64 + 0.5);
-                line.push(base + normal * c as f32);
+                line.push(base + plane.normal * c as f32);
             }
             let sigma = density(&line);
             let mut opacity = 0.0f64;
@@ -173,36 +256,7 @@ pub fn fit_sheet(
             }
         }
     }
-    fill_missing(&mut offset, nx, ny);
-    // Put the plane through the mean surface: offsets then have zero mean.
-    let mean = offset.iter().sum::<f64>() / offset.len() as f64;
-    offset.iter_mut().for_each(|x| *x -= mean);
-    let origin = origin + normal * mean as f32;
-    spread.sort_by(f64::total_cmp);
-    let p95 = spread.get((spread.len() as f64 * 0.95) as usize).copied().unwrap_or(0.0);
-    let band = (2.0 * p95 + 0.005).max(0.01);
-    let rest = DisplacementField::from_fn(nx, ny, width, height, |s, t| {
-        let i = ((s / width) * (nx - 1) as f64).round() as usize;
-        let j = ((t / height) * (ny - 1) as f64).round() as usize;
-        [0.0, 0.0, offset[i.min(nx - 1) + j.min(ny - 1) * nx]]
-    })
-    .map_err(PhysicsError::Scene)?;
-    let rms = (offset.iter().map(|x| x * x).sum::<f64>() / offset.len() as f64).sqrt();
-    let v = |x: Vec3| [x.x as f64, x.y as f64, x.z as f64];
-    Ok(FittedSheet {
-        sheet: SheetSpec {
-            width_m: width,
-            height_m: height,
-            origin_m: v(origin),
-            s_axis: v(s_axis),
-            t_axis: v(t_axis),
-            band_m: band,
-            rest_offset: Some("rest_offset.csv".into()),
-        },
-        rest_offset: rest,
-        occupied: occupied.len(),
-        rms_offset_m: rms,
-    })
+    (offset, spread)
 }
 
 /// Fills NaN nodes by repeated averaging of their known neighbours (0 if none at all).

@@ -11,7 +11,7 @@
 //! through the [`RayCache`] with the [`GpuExecutor`]: only the jobs it plans are marched,
 //! into the same image buffer the blit reads, so reused pixels keep their last values.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use selvedge_core::model::NerfModel;
@@ -347,90 +347,31 @@ impl App<'_> {
         ctx.queue.write_buffer(&s.params, 0, bytemuck::bytes_of(&params));
         let view = frame.texture.create_view(&wgpu::TextureViewDescriptor::default());
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("blit") });
-        {
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("blit"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&s.pipeline);
-            pass.set_bind_group(0, &s.bind, &[]);
-            pass.draw(0..3, 0..1);
-        }
+        s.encode_blit(&mut enc, &view);
         let last = self.opts.frames.is_some_and(|n| self.presented + 1 >= n);
         let shot = if last { self.opts.screenshot.clone() } else { None };
-        let mut readback = None;
-        if let (Some(path), true) = (&shot, s.copyable) {
-            let (w, h) = (s.config.width, s.config.height);
-            let row = (w * 4).div_ceil(256) * 256;
-            let buf = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("screenshot"),
-                size: row as u64 * h as u64,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-            enc.copy_texture_to_buffer(
-                frame.texture.as_image_copy(),
-                wgpu::TexelCopyBufferInfo {
-                    buffer: &buf,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(row),
-                        rows_per_image: Some(h),
-                    },
-                },
-                wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
-            );
-            readback = Some((path.clone(), buf, row, w, h));
-        }
+        let readback = match (&shot, s.copyable) {
+            (Some(path), true) => Some((path.clone(), s.encode_copy(ctx, &mut enc, &frame.texture))),
+            _ => None,
+        };
         ctx.queue.submit([enc.finish()]);
         s.window.pre_present_notify();
         ctx.queue.present(frame);
         self.presented += 1;
         let format = format!("{:?}", s.config.format);
         let bgra = matches!(s.config.format, wgpu::TextureFormat::Bgra8Unorm | wgpu::TextureFormat::Bgra8UnormSrgb);
-        let mut saved = None;
-        if let Some((path, buf, row, w, h)) = readback {
-            let data = read_bytes(ctx, &buf)?;
-            let mut px = Vec::with_capacity((w * h * 4) as usize);
-            for y in 0..h as usize {
-                let line = &data[y * row as usize..y * row as usize + w as usize * 4];
-                for p in line.chunks_exact(4) {
-                    if bgra {
-                        px.extend_from_slice(&[p[2], p[1], p[0], 255]);
-                    } else {
-                        px.extend_from_slice(&[p[0], p[1], p[2], 255]);
-                    }
-                }
+        let saved = match (readback, shot) {
+            (Some((path, copy)), _) => {
+                save_copy(ctx, &copy, bgra, &path)?;
+                Some((path, true))
             }
-            RgbaImage { width: w, height: h, data: px }
-                .save_png(&path)
-                .map_err(|e| GpuError::Operation(format!("{}: {e}", path.display())))?;
-            saved = Some((path, true));
-        } else if let Some(path) = shot {
-            // The surface cannot be copied: save the image that was blitted instead.
-            let v = self.target.read(ctx)?;
-            let img: Vec<f32> = v
-                .rgba
-                .chunks_exact(4)
-                .flat_map(|p| [0, 1, 2].map(|c| p[c] * p[3] + bg[c] * (1.0 - p[3])).into_iter().chain([1.0]))
-                .collect();
-            RgbaImage::from_rgba_f32(v.width, v.height, &img)
-                .and_then(|i| i.save_png(&path))
-                .map_err(|e| GpuError::Operation(format!("{}: {e}", path.display())))?;
-            saved = Some((path, false));
-        }
+            (None, Some(path)) => {
+                // The surface cannot be copied: save the image that was blitted instead.
+                save_blitted(ctx, self.target, bg, &path)?;
+                Some((path, false))
+            }
+            (None, None) => None,
+        };
         if last {
             self.report = Some(self.summary(format, saved));
             event_loop.exit();
@@ -609,4 +550,92 @@ pub fn show(
         Some(r) => Ok(r),
         None => Ok(app.summary(String::new(), None)),
     }
+}
+
+/// A copy of the presented surface on its way to the host: the buffer, its padded row
+/// length and the image size.
+struct SurfaceCopy {
+    buf: wgpu::Buffer,
+    row: u32,
+    width: u32,
+    height: u32,
+}
+
+impl Surface {
+    /// The blit of the renderer's buffer onto the surface texture `view`.
+    fn encode_blit(&self, enc: &mut wgpu::CommandEncoder, view: &wgpu::TextureView) {
+        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("blit"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &self.bind, &[]);
+        pass.draw(0..3, 0..1);
+    }
+
+    /// A copy of the presented `texture` into a mappable buffer (rows padded to 256 bytes).
+    fn encode_copy(&self, ctx: &GpuContext, enc: &mut wgpu::CommandEncoder, texture: &wgpu::Texture) -> SurfaceCopy {
+        let (width, height) = (self.config.width, self.config.height);
+        let row = (width * 4).div_ceil(256) * 256;
+        let buf = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("screenshot"),
+            size: row as u64 * height as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        enc.copy_texture_to_buffer(
+            texture.as_image_copy(),
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buf,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(height),
+                },
+            },
+            wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+        );
+        SurfaceCopy { buf, row, width, height }
+    }
+}
+
+/// Saves the surface copy as an opaque PNG (BGRA surfaces swizzled to RGBA).
+fn save_copy(ctx: &GpuContext, copy: &SurfaceCopy, bgra: bool, path: &Path) -> Result<(), GpuError> {
+    let data = read_bytes(ctx, &copy.buf)?;
+    let (w, h, row) = (copy.width, copy.height, copy.row as usize);
+    let mut px = Vec::with_capacity((w * h * 4) as usize);
+    for y in 0..h as usize {
+        for p in data[y * row..y * row + w as usize * 4].chunks_exact(4) {
+            if bgra {
+                px.extend_from_slice(&[p[2], p[1], p[0], 255]);
+            } else {
+                px.extend_from_slice(&[p[0], p[1], p[2], 255]);
+            }
+        }
+    }
+    RgbaImage { width: w, height: h, data: px }
+        .save_png(path)
+        .map_err(|e| GpuError::Operation(format!("{}: {e}", path.display())))
+}
+
+/// Saves the renderer's buffer, composited on `bg`, as the blit showed it.
+fn save_blitted(ctx: &GpuContext, target: &FrameTarget, bg: [f32; 3], path: &Path) -> Result<(), GpuError> {
+    let v = target.read(ctx)?;
+    let img: Vec<f32> = v
+        .rgba
+        .chunks_exact(4)
+        .flat_map(|p| [0, 1, 2].map(|c| p[c] * p[3] + bg[c] * (1.0 - p[3])).into_iter().chain([1.0]))
+        .collect();
+    RgbaImage::from_rgba_f32(v.width, v.height, &img)
+        .and_then(|i| i.save_png(path))
+        .map_err(|e| GpuError::Operation(format!("{}: {e}", path.display())))
 }

@@ -12,7 +12,7 @@ use crate::dataset::Dataset;
 use crate::field::{FieldBatch, FieldGrads};
 use crate::model::NerfModel;
 use crate::render::{composite, composite_backward, Rounds};
-use crate::sampler::march;
+use crate::sampler::{march, MarchParams};
 use crate::train::adam::{Adam, AdamParams};
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
@@ -349,9 +349,42 @@ fn run_task(
     }
     let mut params = model.march_params();
     params.max_samples = params.max_samples.min(cfg.max_samples_per_ray.max(1) as usize);
+    draw_rays(model, data, offsets, n_rays, params, rng, task);
+    // Early termination, as rendering does it: rays of a block advance together through
+    // density-only rounds of ROUND_SAMPLES samples until their transmittance falls below
+    // MIN_TRANSMITTANCE, so samples behind an opaque surface (e.g. the half of the box
+    // behind a sheet, never observed and so never carved) are mostly never evaluated;
+    // the samples in front of the termination point then take the full pass.
+    let mut r0 = 0;
+    while r0 < task.rays.len() {
+        let mut r1 = r0;
+        let mut count = 0;
+        while r1 < task.rays.len()
+            && (count == 0 || count + (task.rays[r1].end - task.rays[r1].start) <= MARCH_BLOCK_SAMPLES)
+        {
+            count += task.rays[r1].end - task.rays[r1].start;
+            r1 += 1;
+        }
+        terminate_block(model, params.step, r0..r1, task);
+        full_pass(model, cfg, params.step, n_rays, r0..r1, task);
+        r0 = r1;
+    }
+}
+
+/// Draws `n_rays` random training pixels (a jittered point in each, a random background
+/// behind its alpha) and marches them on a jittered lattice into `task.t`.
+fn draw_rays(
+    model: &NerfModel,
+    data: &Dataset,
+    offsets: &[u64],
+    n_rays: usize,
+    params: MarchParams,
+    rng: &mut Pcg64,
+    task: &mut Task,
+) {
+    let total = offsets[offsets.len() - 1];
     task.t.clear();
     task.rays.clear();
-    // Draw rays and march them.
     for _ in 0..n_rays {
         let u = rng.gen_range(0..total);
         let fi = offsets.partition_point(|&o| o <= u) - 1;
@@ -367,105 +400,110 @@ fn run_task(
         march(&ray, &model.occupancy, params, rng.gen::<f32>(), &mut task.t);
         task.rays.push(RayItem { origin: ray.origin, dir: ray.dir, target, bg, start, end: task.t.len(), used: 0 });
     }
-    // Early termination, as rendering does it: rays of a block advance together through
-    // density-only rounds of ROUND_SAMPLES samples until their transmittance falls below
-    // MIN_TRANSMITTANCE, so samples behind an opaque surface (e.g. the half of the box
-    // behind a sheet, never observed and so never carved) are mostly never evaluated;
-    // the samples in front of the termination point then take the full pass.
-    let dt = params.step;
+}
+
+/// The density-only rounds of rays `block`: each ray's `used` becomes the samples in
+/// front of its termination point, whose encodings are kept in `task.enc_store` (by
+/// index in `task.t`, relative to the block) so the full pass does not read the hash
+/// grid again.
+fn terminate_block(model: &NerfModel, dt: f32, block: std::ops::Range<usize>, task: &mut Task) {
     let enc_dim = model.field.grid.output_dim();
-    let mut r0 = 0;
-    while r0 < task.rays.len() {
-        let mut r1 = r0;
-        let mut count = 0;
-        while r1 < task.rays.len()
-            && (count == 0 || count + (task.rays[r1].end - task.rays[r1].start) <= MARCH_BLOCK_SAMPLES)
-        {
-            count += task.rays[r1].end - task.rays[r1].start;
-            r1 += 1;
-        }
-        let b = &mut task.batch;
-        let block_first = task.rays[r0].start;
-        task.enc_store.resize((task.rays[r1 - 1].end - block_first) * enc_dim, 0.0);
-        for r in task.rays[r0..r1].iter_mut() {
-            r.used = 0;
-        }
-        task.rounds.reset(task.rays[r0..r1].iter().map(|r| (r.start, r.end)));
-        loop {
-            b.clear();
-            task.owner.clear();
-            let (rays, t, owner) = (&task.rays[r0..r1], &task.t, &mut task.owner);
-            let taken = task.rounds.round(ROUND_SAMPLES, |k, i| {
-                let r = &rays[k];
-                b.positions.push(model.cube.to_unit(r.origin + r.dir * t[i]));
-                owner.push(k as u32);
-            });
-            if taken == 0 {
-                break;
-            }
-            task.marched += b.len() as u64;
-            model.field.forward_density(b);
-            // Keep each absorbed sample's encoding (by its index in `task.t`, relative to
-            // the block) so the full pass does not read the hash grid again.
-            for (j, (&k, &s)) in task.owner.iter().zip(&b.sigma).enumerate() {
-                if task.rounds.absorb(k as usize, s, dt).is_some() {
-                    let r = &mut task.rays[r0 + k as usize];
-                    let slot = r.start + r.used - block_first;
-                    task.enc_store[slot * enc_dim..(slot + 1) * enc_dim]
-                        .copy_from_slice(&b.encoding()[j * enc_dim..(j + 1) * enc_dim]);
-                    r.used += 1;
-                }
-            }
-        }
+    let (r0, r1) = (block.start, block.end);
+    let b = &mut task.batch;
+    let block_first = task.rays[r0].start;
+    task.enc_store.resize((task.rays[r1 - 1].end - block_first) * enc_dim, 0.0);
+    for r in task.rays[r0..r1].iter_mut() {
+        r.used = 0;
+    }
+    task.rounds.reset(task.rays[r0..r1].iter().map(|r| (r.start, r.end)));
+    loop {
         b.clear();
-        let enc = b.encoding_mut();
-        enc.clear();
-        for r in &task.rays[r0..r1] {
-            let (a, z) = ((r.start - block_first) * enc_dim, (r.start + r.used - block_first) * enc_dim);
-            enc.extend_from_slice(&task.enc_store[a..z]);
+        task.owner.clear();
+        let (rays, t, owner) = (&task.rays[r0..r1], &task.t, &mut task.owner);
+        let taken = task.rounds.round(ROUND_SAMPLES, |k, i| {
+            let r = &rays[k];
+            b.positions.push(model.cube.to_unit(r.origin + r.dir * t[i]));
+            owner.push(k as u32);
+        });
+        if taken == 0 {
+            break;
         }
-        for r in &task.rays[r0..r1] {
-            for &t in &task.t[r.start..r.start + r.used] {
-                b.positions.push(model.cube.to_unit(r.origin + r.dir * t));
-                b.dirs.push(r.dir.to_array());
+        task.marched += b.len() as u64;
+        model.field.forward_density(b);
+        for (j, (&k, &s)) in task.owner.iter().zip(&b.sigma).enumerate() {
+            if task.rounds.absorb(k as usize, s, dt).is_some() {
+                let r = &mut task.rays[r0 + k as usize];
+                let slot = r.start + r.used - block_first;
+                task.enc_store[slot * enc_dim..(slot + 1) * enc_dim]
+                    .copy_from_slice(&b.encoding()[j * enc_dim..(j + 1) * enc_dim]);
+                r.used += 1;
             }
         }
-        if !b.is_empty() {
-            model.field.forward_encoded(b);
+    }
+}
+
+/// The full pass of rays `block` over their used samples: colour from the kept
+/// encodings, the composite against the target (Huber loss), and the gradients into
+/// `task.grads`.
+fn full_pass(
+    model: &NerfModel,
+    cfg: &TrainConfig,
+    dt: f32,
+    n_rays: usize,
+    block: std::ops::Range<usize>,
+    task: &mut Task,
+) {
+    let enc_dim = model.field.grid.output_dim();
+    let rays = &task.rays[block];
+    let block_first = rays[0].start;
+    let b = &mut task.batch;
+    b.clear();
+    let enc = b.encoding_mut();
+    enc.clear();
+    for r in rays {
+        let (a, z) = ((r.start - block_first) * enc_dim, (r.start + r.used - block_first) * enc_dim);
+        enc.extend_from_slice(&task.enc_store[a..z]);
+    }
+    for r in rays {
+        for &t in &task.t[r.start..r.start + r.used] {
+            b.positions.push(model.cube.to_unit(r.origin + r.dir * t));
+            b.dirs.push(r.dir.to_array());
         }
-        task.d_sigma.resize(b.len(), 0.0);
-        task.d_rgb.resize(b.len() * 3, 0.0);
-        let scale = 1.0 / (n_rays as f32 * 3.0);
-        let mut off = 0;
-        for r in &task.rays[r0..r1] {
-            let n = r.used;
-            let (s, c) = (&b.sigma[off..off + n], &b.rgb[3 * off..3 * (off + n)]);
-            let out = composite(s, c, dt, r.bg);
-            let mut d_out = [0f32; 3];
-            for k in 0..3 {
-                let e = out.rgb[k] - r.target[k];
-                let (l, g) = huber(e, cfg.huber_delta);
-                task.loss += l as f64;
-                task.sq += (e * e) as f64;
-                d_out[k] = g * scale;
-            }
-            if n > 0 {
-                composite_backward(
-                    s,
-                    c,
-                    dt,
-                    &out,
-                    d_out,
-                    &mut task.d_sigma[off..off + n],
-                    &mut task.d_rgb[3 * off..3 * (off + n)],
-                );
-            }
-            off += n;
+    }
+    if !b.is_empty() {
+        model.field.forward_encoded(b);
+    }
+    task.d_sigma.resize(b.len(), 0.0);
+    task.d_rgb.resize(b.len() * 3, 0.0);
+    let scale = 1.0 / (n_rays as f32 * 3.0);
+    let mut off = 0;
+    for r in rays {
+        let n = r.used;
+        let (s, c) = (&b.sigma[off..off + n], &b.rgb[3 * off..3 * (off + n)]);
+        let out = composite(s, c, dt, r.bg);
+        let mut d_out = [0f32; 3];
+        for k in 0..3 {
+            let e = out.rgb[k] - r.target[k];
+            let (l, g) = huber(e, cfg.huber_delta);
+            task.loss += l as f64;
+            task.sq += (e * e) as f64;
+            d_out[k] = g * scale;
         }
-        if !b.is_empty() {
-            task.samples += b.len() as u64;
-            model.field.backward(b, &task.d_sigma, &task.d_rgb, &mut task.grads);
+        if n > 0 {
+            composite_backward(
+                s,
+                c,
+                dt,
+                &out,
+                d_out,
+                &mut task.d_sigma[off..off + n],
+                &mut task.d_rgb[3 * off..3 * (off + n)],
+            );
         }
-        r0 = r1;
+        off += n;
+    }
+    if !b.is_empty() {
+        task.samples += b.len() as u64;
+        model.field.backward(b, &task.d_sigma, &task.d_rgb, &mut task.grads);
     }
 }

@@ -215,147 +215,23 @@ struct Locals {
 impl ReportDescriptor {
     /// Parses descriptor bytes.
     pub fn parse(bytes: &[u8]) -> Result<Self, DescriptorError> {
-        let mut out = ReportDescriptor::default();
-        let mut g = Globals::default();
-        let mut stack: Vec<Globals> = Vec::new();
-        let mut l = Locals::default();
-        let mut open: Vec<usize> = Vec::new();
+        let mut p = Parser::default();
         let mut pos = 0usize;
-        while pos < bytes.len() {
-            let offset = pos;
-            let prefix = bytes[pos];
-            pos += 1;
-            if prefix == 0xFE {
-                // Long item: size, tag, data. No long items are defined; skip.
-                let (Some(&size), Some(_tag)) = (bytes.get(pos), bytes.get(pos + 1)) else {
-                    return Err(DescriptorError::Truncated { offset, prefix, needed: 2, left: bytes.len() - pos });
-                };
-                pos += 2;
-                let size = size as usize;
-                if pos + size > bytes.len() {
-                    return Err(DescriptorError::Truncated { offset, prefix, needed: size, left: bytes.len() - pos });
-                }
-                pos += size;
-                continue;
-            }
-            let size = match prefix & 3 {
-                3 => 4,
-                s => s as usize,
-            };
-            if pos + size > bytes.len() {
-                return Err(DescriptorError::Truncated { offset, prefix, needed: size, left: bytes.len() - pos });
-            }
-            let data = &bytes[pos..pos + size];
-            pos += size;
-            let unsigned = data.iter().rev().fold(0u32, |acc, &b| (acc << 8) | b as u32);
-            let signed = match size {
-                0 => 0i64,
-                1 => data[0] as i8 as i64,
-                2 => i16::from_le_bytes([data[0], data[1]]) as i64,
-                _ => i32::from_le_bytes([data[0], data[1], data[2], data[3]]) as i64,
-            };
-            let tag = prefix >> 4;
-            match (prefix >> 2) & 3 {
-                0 => {
-                    // Main items.
-                    match tag {
-                        0x8 | 0x9 | 0xB => {
-                            let kind = match tag {
-                                0x8 => ReportKind::Input,
-                                0x9 => ReportKind::Output,
-                                _ => ReportKind::Feature,
-                            };
-                            out.add_field(kind, &g, &l, unsigned, open.last().copied(), offset)?;
-                        }
-                        0xA => {
-                            let usage = l.usages.first().copied().or(l.usage_min).unwrap_or(0);
-                            out.collections.push(Collection {
-                                kind: unsigned as u8,
-                                usage,
-                                parent: open.last().copied(),
-                            });
-                            open.push(out.collections.len() - 1);
-                        }
-                        0xC => {
-                            if open.pop().is_none() {
-                                return Err(DescriptorError::Structure {
-                                    offset,
-                                    message: "End Collection without an open collection".into(),
-                                });
-                            }
-                        }
-                        _ => out.warnings.push(format!("byte {offset}: unknown main item tag 0x{tag:x}")),
-                    }
-                    l = Locals::default();
-                }
-                1 => match tag {
-                    0x0 => g.usage_page = unsigned & 0xFFFF,
-                    0x1 => g.logical_min = signed,
-                    0x2 => {
-                        g.logical_max = signed;
-                        g.logical_max_raw = (unsigned, size);
-                    }
-                    0x3 => g.physical_min = Some(signed),
-                    0x4 => g.physical_max = Some(signed),
-                    0x5 => {
-                        // A 4-bit two's-complement nibble per HID 1.11; some firmware
-                        // writes a full signed byte instead.
-                        g.unit_exponent = if (0..=15).contains(&unsigned) {
-                            if unsigned > 7 {
-                                unsigned as i32 - 16
-                            } else {
-                                unsigned as i32
-                            }
-                        } else {
-                            signed as i32
-                        };
-                    }
-                    0x6 => g.unit = unsigned,
-                    0x7 => g.report_size = unsigned,
-                    0x8 => {
-                        if unsigned == 0 || unsigned > 255 {
-                            return Err(DescriptorError::Structure {
-                                offset,
-                                message: format!("report ID {unsigned} is out of range 1..=255"),
-                            });
-                        }
-                        g.report_id = unsigned as u8;
-                        out.uses_report_ids = true;
-                    }
-                    0x9 => g.report_count = unsigned,
-                    0xA => {
-                        if stack.len() >= 64 {
-                            return Err(DescriptorError::Structure {
-                                offset,
-                                message: "push stack deeper than 64".into(),
-                            });
-                        }
-                        stack.push(g);
-                    }
-                    0xB => {
-                        g = stack.pop().ok_or_else(|| DescriptorError::Structure {
-                            offset,
-                            message: "Pop without a matching Push".into(),
-                        })?;
-                    }
-                    _ => out.warnings.push(format!("byte {offset}: unknown global item tag 0x{tag:x}")),
-                },
-                2 => {
-                    let usage = if size == 4 { unsigned } else { (g.usage_page << 16) | (unsigned & 0xFFFF) };
-                    match tag {
-                        0x0 => l.usages.push(usage),
-                        0x1 => l.usage_min = Some(usage),
-                        0x2 => l.usage_max = Some(usage),
-                        _ => {} // designators, strings, delimiters: not needed to decode
-                    }
-                }
-                _ => out.warnings.push(format!("byte {offset}: reserved item type in prefix 0x{prefix:02x}")),
+        while let Some(item) = Item::next(bytes, &mut pos)? {
+            match item.kind {
+                0 => p.main(&item)?,
+                1 => p.global(&item)?,
+                2 => p.local(&item),
+                _ => p
+                    .out
+                    .warnings
+                    .push(format!("byte {}: reserved item type in prefix 0x{:02x}", item.offset, item.prefix)),
             }
         }
-        if !open.is_empty() {
-            out.warnings.push(format!("{} collection(s) not closed at the end of the descriptor", open.len()));
+        if !p.open.is_empty() {
+            p.out.warnings.push(format!("{} collection(s) not closed at the end of the descriptor", p.open.len()));
         }
-        Ok(out)
+        Ok(p.out)
     }
 
     fn add_field(
@@ -435,5 +311,184 @@ impl ReportDescriptor {
             c = col.parent;
         }
         last
+    }
+}
+
+/// One short item of a descriptor: where it starts, its prefix byte, type, tag and data.
+struct Item {
+    offset: usize,
+    prefix: u8,
+    /// 0 main, 1 global, 2 local, 3 reserved.
+    kind: u8,
+    tag: u8,
+    size: usize,
+    unsigned: u32,
+    signed: i64,
+}
+
+impl Item {
+    /// The next short item at `*pos` (long items, of which none are defined, are
+    /// skipped), advancing `*pos`; `None` at the end; an error naming the byte offset when
+    /// an item's data runs past the end.
+    fn next(bytes: &[u8], pos: &mut usize) -> Result<Option<Item>, DescriptorError> {
+        loop {
+            let offset = *pos;
+            let Some(&prefix) = bytes.get(offset) else { return Ok(None) };
+            let mut at = offset + 1;
+            let truncated = |needed: usize, at: usize| DescriptorError::Truncated {
+                offset,
+                prefix,
+                needed,
+                left: bytes.len() - at,
+            };
+            if prefix == 0xFE {
+                // Long item: size, tag, data.
+                let (Some(&size), Some(_tag)) = (bytes.get(at), bytes.get(at + 1)) else {
+                    return Err(truncated(2, at));
+                };
+                at += 2;
+                if at + size as usize > bytes.len() {
+                    return Err(truncated(size as usize, at));
+                }
+                *pos = at + size as usize;
+                continue;
+            }
+            let size = match prefix & 3 {
+                3 => 4,
+                s => s as usize,
+            };
+            if at + size > bytes.len() {
+                return Err(truncated(size, at));
+            }
+            let data = &bytes[at..at + size];
+            at += size;
+            *pos = at;
+            let unsigned = data.iter().rev().fold(0u32, |acc, &b| (acc << 8) | b as u32);
+            let signed = match size {
+                0 => 0i64,
+                1 => data[0] as i8 as i64,
+                2 => i16::from_le_bytes([data[0], data[1]]) as i64,
+                _ => i32::from_le_bytes([data[0], data[1], data[2], data[3]]) as i64,
+            };
+            return Ok(Some(Item {
+                offset,
+                prefix,
+                kind: (prefix >> 2) & 3,
+                tag: prefix >> 4,
+                size,
+                unsigned,
+                signed,
+            }));
+        }
+    }
+}
+
+/// The parser's state between items: the global table and its push stack, the local
+/// usages since the last main item, and the open collections.
+#[derive(Default)]
+struct Parser {
+    out: ReportDescriptor,
+    globals: Globals,
+    stack: Vec<Globals>,
+    locals: Locals,
+    open: Vec<usize>,
+}
+
+impl Parser {
+    fn structure(offset: usize, message: impl Into<String>) -> DescriptorError {
+        DescriptorError::Structure { offset, message: message.into() }
+    }
+
+    /// Input, Output, Feature, Collection, End Collection; the locals end with each.
+    fn main(&mut self, item: &Item) -> Result<(), DescriptorError> {
+        let offset = item.offset;
+        match item.tag {
+            0x8 | 0x9 | 0xB => {
+                let kind = match item.tag {
+                    0x8 => ReportKind::Input,
+                    0x9 => ReportKind::Output,
+                    _ => ReportKind::Feature,
+                };
+                let parent = self.open.last().copied();
+                self.out.add_field(kind, &self.globals, &self.locals, item.unsigned, parent, offset)?;
+            }
+            0xA => {
+                let l = &self.locals;
+                let usage = l.usages.first().copied().or(l.usage_min).unwrap_or(0);
+                let parent = self.open.last().copied();
+                self.out.collections.push(Collection { kind: item.unsigned as u8, usage, parent });
+                self.open.push(self.out.collections.len() - 1);
+            }
+            0xC => {
+                if self.open.pop().is_none() {
+                    return Err(Self::structure(offset, "End Collection without an open collection"));
+                }
+            }
+            tag => self.out.warnings.push(format!("byte {offset}: unknown main item tag 0x{tag:x}")),
+        }
+        self.locals = Locals::default();
+        Ok(())
+    }
+
+    /// The global table: usage page, ranges, units, report size, ID and count, push/pop.
+    fn global(&mut self, item: &Item) -> Result<(), DescriptorError> {
+        let (g, offset, unsigned, signed) = (&mut self.globals, item.offset, item.unsigned, item.signed);
+        match item.tag {
+            0x0 => g.usage_page = unsigned & 0xFFFF,
+            0x1 => g.logical_min = signed,
+            0x2 => {
+                g.logical_max = signed;
+                g.logical_max_raw = (unsigned, item.size);
+            }
+            0x3 => g.physical_min = Some(signed),
+            0x4 => g.physical_max = Some(signed),
+            0x5 => {
+                // A 4-bit two's-complement nibble per HID 1.11; some firmware writes a
+                // full signed byte instead.
+                g.unit_exponent = if (0..=15).contains(&unsigned) {
+                    if unsigned > 7 {
+                        unsigned as i32 - 16
+                    } else {
+                        unsigned as i32
+                    }
+                } else {
+                    signed as i32
+                };
+            }
+            0x6 => g.unit = unsigned,
+            0x7 => g.report_size = unsigned,
+            0x8 => {
+                if unsigned == 0 || unsigned > 255 {
+                    return Err(Self::structure(offset, format!("report ID {unsigned} is out of range 1..=255")));
+                }
+                g.report_id = unsigned as u8;
+                self.out.uses_report_ids = true;
+            }
+            0x9 => g.report_count = unsigned,
+            0xA => {
+                if self.stack.len() >= 64 {
+                    return Err(Self::structure(offset, "push stack deeper than 64"));
+                }
+                self.stack.push(*g);
+            }
+            0xB => {
+                self.globals =
+                    self.stack.pop().ok_or_else(|| Self::structure(offset, "Pop without a matching Push"))?;
+            }
+            tag => self.out.warnings.push(format!("byte {offset}: unknown global item tag 0x{tag:x}")),
+        }
+        Ok(())
+    }
+
+    /// Usages and usage ranges (designators, strings and delimiters are not needed).
+    fn local(&mut self, item: &Item) {
+        let usage =
+            if item.size == 4 { item.unsigned } else { (self.globals.usage_page << 16) | (item.unsigned & 0xFFFF) };
+        match item.tag {
+            0x0 => self.locals.usages.push(usage),
+            0x1 => self.locals.usage_min = Some(usage),
+            0x2 => self.locals.usage_max = Some(usage),
+            _ => {}
+        }
     }
 }
