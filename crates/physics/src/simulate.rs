@@ -130,11 +130,6 @@ impl Simulation {
         &self.basis
     }
 
-    /// The oscillators' state.
-    pub fn dynamics(&self) -> &ModalDynamics {
-        &self.dynamics
-    }
-
     /// Steps taken so far.
     pub fn steps(&self) -> u64 {
         self.steps

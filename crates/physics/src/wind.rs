@@ -53,13 +53,12 @@ impl WindLevel {
         }
     }
 
-    /// Parses `low`, `medium` or `high`.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "low" => Some(WindLevel::Low),
-            "medium" => Some(WindLevel::Medium),
-            "high" => Some(WindLevel::High),
-            _ => None,
+    /// `low`, `medium` or `high`, as the command line and simulation indexes name it.
+    pub fn name(self) -> &'static str {
+        match self {
+            WindLevel::Low => "low",
+            WindLevel::Medium => "medium",
+            WindLevel::High => "high",
         }
     }
 }

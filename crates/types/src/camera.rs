@@ -156,11 +156,6 @@ impl Projection {
         let dist = (x - self.centre).length();
         (px.is_finite() && py.is_finite() && dist.is_finite()).then_some(([px, py], dist))
     }
-
-    /// The camera this projection belongs to.
-    pub fn camera(&self) -> &Camera {
-        &self.cam
-    }
 }
 
 /// An axis-aligned box: the scene volume the field is defined in.

@@ -91,14 +91,6 @@ impl WindArg {
             WindArg::High => WindLevel::High,
         }
     }
-
-    fn name(self) -> &'static str {
-        match self {
-            WindArg::Low => "low",
-            WindArg::Medium => "medium",
-            WindArg::High => "high",
-        }
-    }
 }
 
 /// What every physics command needs to build the sheet.
@@ -366,7 +358,7 @@ fn simulate(a: SimulateArgs) -> Result<()> {
         seconds: a.seconds,
         step_s: dt,
         modes: sim.basis().len(),
-        wind: a.wind.map(WindArg::name),
+        wind: a.wind.map(|w| w.level().name()),
         frequencies_hz: sim.basis().frequencies_hz(),
         frames,
     };
