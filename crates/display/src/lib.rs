@@ -1,7 +1,8 @@
 //! selvedge-display: what the visitor sees (DESIGN §6).
 //!
 //! - [`gpu`]: the wgpu renderer — the trained model uploaded once, a compute pass per
-//!   view over `shaders/render.wgsl` (Vulkan: a real GPU or Mesa's lavapipe);
+//!   view over the render kernel in `shaders/render/` (Vulkan: a real GPU or Mesa's
+//!   lavapipe);
 //! - [`shader_types`]: the Rust mirrors of the shaders' structs and constants, checked
 //!   against the WGSL by naga in tests;
 //! - [`headless`]: rendered views written as PNG files;

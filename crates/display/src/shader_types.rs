@@ -7,20 +7,76 @@
 use bytemuck::{Pod, Zeroable};
 use wgpu::naga;
 
-/// Parses and validates WGSL with naga; the error is naga's report naming `path`, the
-/// line and the column (wgpu's own would name neither).
-pub fn validate_wgsl(src: &str, path: &str) -> Result<naga::Module, String> {
-    let module = naga::front::wgsl::parse_str(src).map_err(|e| e.emit_to_string_with_path(src, path))?;
+/// One file of a shader module written in several: its path from the workspace root and
+/// its text.
+#[derive(Debug, Clone, Copy)]
+pub struct ShaderPart<'a> {
+    /// Path relative to the workspace root, for error messages.
+    pub path: &'a str,
+    /// The file's WGSL.
+    pub source: &'a str,
+}
+
+/// Declares the render kernel's parts once: [`RENDER_PARTS`] lists them and
+/// [`RENDER_WGSL`] is their text joined at build time, in the same order.
+macro_rules! render_kernel {
+    ($($file:literal),+ $(,)?) => {
+        /// The render kernel's files (`shaders/render/`), in the order they are joined.
+        pub const RENDER_PARTS: &[ShaderPart<'static>] = &[$(ShaderPart {
+            path: concat!("shaders/render/", $file),
+            source: include_str!(concat!("../../../shaders/render/", $file)),
+        }),+];
+        /// The render kernel's WGSL: [`RENDER_PARTS`] joined into one module.
+        pub const RENDER_WGSL: &str = concat!($(include_str!(concat!("../../../shaders/render/", $file))),+);
+    };
+}
+
+render_kernel!("params.wgsl", "grid.wgsl", "field.wgsl", "deform.wgsl", "march.wgsl");
+
+/// What the render kernel is called in messages about the joined module.
+pub const RENDER_WGSL_PATH: &str = "shaders/render/*.wgsl";
+
+/// Parses and validates one WGSL file with naga; the error names `path`, the line and
+/// the column (wgpu's own would name neither).
+pub fn validate_wgsl(source: &str, path: &str) -> Result<naga::Module, String> {
+    validate_parts(path, &[ShaderPart { path, source }])
+}
+
+/// Parses and validates the module joined from `parts` (called `name` in naga's report);
+/// an error starts with the part file, its line and column, then gives naga's report.
+pub fn validate_parts(name: &str, parts: &[ShaderPart<'_>]) -> Result<naga::Module, String> {
+    let joined: String = parts.iter().map(|p| p.source).collect();
+    // The first span the report shows (naga also keeps undefined spans, which it skips).
+    let report = |span: Option<naga::Span>, text: String| {
+        let loc = span.map(|s| s.location(&joined));
+        match loc.and_then(|l| part_line(parts, l.line_number).map(|p| (p, l.line_position))) {
+            Some(((path, line), col)) => format!("{path}:{line}:{col}: {text}"),
+            None => text,
+        }
+    };
+    let module = naga::front::wgsl::parse_str(&joined).map_err(|e| {
+        report(e.labels().map(|(s, _)| s).find(naga::Span::is_defined), e.emit_to_string_with_path(&joined, name))
+    })?;
     naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
         .validate(&module)
-        .map_err(|e| e.emit_to_string_with_path(src, path))?;
+        .map_err(|e| {
+            report(e.spans().map(|(s, _)| *s).find(naga::Span::is_defined), e.emit_to_string_with_path(&joined, name))
+        })?;
     Ok(module)
 }
 
-/// The static renderer's WGSL source (`shaders/render.wgsl`).
-pub const RENDER_WGSL: &str = include_str!("../../../shaders/render.wgsl");
-/// Path of [`RENDER_WGSL`] relative to the workspace root, for error messages.
-pub const RENDER_WGSL_PATH: &str = "shaders/render.wgsl";
+/// The part and 1-based line within it of 1-based `line` of the joined module.
+fn part_line<'a>(parts: &[ShaderPart<'a>], line: u32) -> Option<(&'a str, u32)> {
+    let mut first = 1u32;
+    for p in parts {
+        let lines = p.source.lines().count() as u32;
+        if line < first + lines {
+            return Some((p.path, line - first + 1));
+        }
+        first += lines;
+    }
+    None
+}
 
 /// The window's blit shader (`shaders/blit.wgsl`).
 pub const BLIT_WGSL: &str = include_str!("../../../shaders/blit.wgsl");
@@ -46,57 +102,147 @@ pub const SH_COEFFS: u32 = 16;
 /// Pixels per workgroup of the render kernel.
 pub const WORKGROUP_SIZE: u32 = 64;
 
-/// `RenderParams` of render.wgsl: the camera, the scene box, the sampling lattice and
-/// the shapes of the model, one uniform per frame.
+/// `RenderParams` of the render kernel: the camera, the scene box, the sampling lattice
+/// and the shapes of the model, one uniform per view (fields as in params.wgsl).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct RenderParams {
     /// Rows of the 3×4 camera-to-world matrix.
     pub c2w: [[f32; 4]; 3],
-    /// fx, fy, cx, cy in pixels.
-    pub intrinsics: [f32; 4],
-    /// Width, height, hash-grid levels, features per level.
-    pub image: [u32; 4],
-    /// Scene box minimum corner, and the sampling step.
-    pub box_min: [f32; 4],
-    /// Scene box maximum corner, and the lattice offset in steps.
-    pub box_max: [f32; 4],
-    /// Unit-cube origin and edge length.
-    pub cube: [f32; 4],
-    /// Occupancy cells along x, y, z, and the most samples per ray.
-    pub occupancy: [u32; 4],
-    /// Occupancy cell edge, minimum colour weight, minimum transmittance, unused.
-    pub thresholds: [f32; 4],
-    /// Density MLP input and hidden widths, colour hidden width, colour hidden layers.
-    pub mlp: [u32; 4],
-    /// Offsets in floats of the density and colour weights in the weight buffer.
-    pub weight_offsets: [u32; 4],
-    /// First pass (1) or a later one (0), walking work per pass, samples per pass, and
-    /// the number of ray jobs (0: one whole ray per pixel); see render.wgsl's header.
-    pub pass_info: [u32; 4],
+    /// Focal length along x, in pixels.
+    pub fx: f32,
+    /// Focal length along y, in pixels.
+    pub fy: f32,
+    /// Principal point x, in pixels.
+    pub cx: f32,
+    /// Principal point y, in pixels.
+    pub cy: f32,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Hash-grid levels.
+    pub grid_levels: u32,
+    /// Features per hash-grid level.
+    pub grid_features: u32,
+    /// Scene box minimum corner.
+    pub box_min: [f32; 3],
+    /// Distance between lattice points along a ray.
+    pub step: f32,
+    /// Scene box maximum corner.
+    pub box_max: [f32; 3],
+    /// Lattice offset in steps: point k lies at t = (k + jitter) · step.
+    pub jitter: f32,
+    /// Origin of the unit cube the hash grid encodes.
+    pub cube_origin: [f32; 3],
+    /// Edge length of that cube.
+    pub cube_size: f32,
+    /// Occupancy cells along x, y, z.
+    pub occupancy_cells: [u32; 3],
+    /// Most samples per ray.
+    pub max_samples: u32,
+    /// Occupancy cell edge.
+    pub cell_size: f32,
+    /// Compositing weight below which a sample's colour is skipped.
+    pub min_weight: f32,
+    /// Transmittance below which a ray stops.
+    pub min_transmittance: f32,
+    /// Unused.
+    pub _pad0: f32,
+    /// Density MLP input width.
+    pub density_in: u32,
+    /// Density MLP hidden width.
+    pub density_hidden: u32,
+    /// Colour MLP hidden width.
+    pub colour_hidden: u32,
+    /// Colour MLP hidden layers.
+    pub colour_layers: u32,
+    /// Offset in floats of the density weights in the weight buffer.
+    pub density_offset: u32,
+    /// Offset in floats of the colour weights.
+    pub colour_offset: u32,
+    /// Unused.
+    pub _pad1: u32,
+    /// Unused.
+    pub _pad2: u32,
+    /// 1 in the first pass of a view, 0 in later ones.
+    pub first_pass: u32,
+    /// Walking work (lattice points plus in-plane iterations) a ray may do in one pass.
+    pub walk_per_pass: u32,
+    /// Samples a ray may take in one pass.
+    pub samples_per_pass: u32,
+    /// Ray jobs in the job buffer (0: one whole ray per pixel).
+    pub job_count: u32,
 }
 
-/// `DeformParams` of render.wgsl: the sheet frame and how to read the rest offset and the
-/// displacement in `field_nodes`, written when the deformation changes.
+/// `NodeGrid` of the render kernel: where a bilinear field's nodes lie in the node buffer.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct NodeGrid {
+    /// Nodes along s.
+    pub nx: u32,
+    /// Nodes along t.
+    pub ny: u32,
+    /// Index of the first node.
+    pub first: u32,
+    /// Unused.
+    pub _pad: u32,
+}
+
+/// `GridLevel` of the render kernel: one hash-grid level as the level buffer holds it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GridLevel {
+    /// Cells per axis.
+    pub resolution: u32,
+    /// Index of the level's first entry in the feature table.
+    pub first_entry: u32,
+    /// Entries of the level.
+    pub entries: u32,
+    /// 1 where the level is indexed densely, 0 where it is hashed.
+    pub dense: u32,
+}
+
+/// `DeformParams` of the render kernel: the sheet frame and how to read the rest offset
+/// and the displacement in the node buffer, written when the deformation changes.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct DeformParams {
-    /// Sheet-frame origin, band half-thickness.
-    pub origin: [f32; 4],
-    /// World directions of s, t and the normal.
+    /// Sheet-frame origin.
+    pub origin: [f32; 3],
+    /// Half-thickness of the fabric band along the normal.
+    pub band: f32,
+    /// World directions of s, t and the normal: the columns of a WGSL `mat3x3` (each
+    /// padded to four floats).
     pub axes: [[f32; 4]; 3],
-    /// Width, height, edge margin, size max(width, height).
-    pub sheet: [f32; 4],
-    /// Deformed (1) or static (0); rest offset present; rest offset moves in plane; rest
-    /// offset or displacement moves in plane.
-    pub flags: [u32; 4],
-    /// Rest-offset nodes along s, t; first node; unused.
-    pub rest_grid: [u32; 4],
-    /// Displacement nodes along s, t; first node; unused.
-    pub u_grid: [u32; 4],
-    /// Newton acceptance rate, solve tolerance (m), largest resolved residual (m),
-    /// acceptance rate of the rest offset alone.
-    pub solve: [f32; 4],
+    /// Sheet width.
+    pub sheet_width: f32,
+    /// Sheet height.
+    pub sheet_height: f32,
+    /// Width of the band strip beyond each edge.
+    pub edge_margin: f32,
+    /// max(width, height).
+    pub sheet_size: f32,
+    /// 1 for a deformed scene, 0 for the static renderer.
+    pub deformed: u32,
+    /// 1 where a rest offset is present.
+    pub has_rest: u32,
+    /// 1 where the rest offset moves points in plane.
+    pub rest_in_plane: u32,
+    /// 1 where the rest offset or the displacement moves points in plane.
+    pub any_in_plane: u32,
+    /// The rest offset's nodes.
+    pub rest_grid: NodeGrid,
+    /// The displacement's nodes.
+    pub u_grid: NodeGrid,
+    /// Newton acceptance rate with the displacement.
+    pub accept_rate: f32,
+    /// In-plane solve tolerance (m).
+    pub tolerance: f32,
+    /// Largest residual of a resolved point (m).
+    pub max_residual: f32,
+    /// Newton acceptance rate of the rest offset alone.
+    pub rest_accept_rate: f32,
 }
 
 /// Bit 31 of a ray's packed sample count: the ray is finished.
@@ -141,20 +287,60 @@ mod tests {
         }
     }
 
-    /// Every shader in shaders/ parses and validates; errors name the file and line.
+    /// Every shader in shaders/ parses and validates, and every file of shaders/render/
+    /// is a part of the render kernel, which validates joined.
     #[test]
     fn every_wgsl_file_validates() {
-        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shaders");
-        let mut n = 0;
-        for entry in std::fs::read_dir(dir).expect("shaders/") {
-            let path = entry.expect("entry").path();
-            if path.extension().is_some_and(|e| e == "wgsl") {
-                let src = std::fs::read_to_string(&path).expect("read");
-                parse(&src, &path.display().to_string());
-                n += 1;
-            }
+        let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+        let wgsl_in = |dir: &str| -> Vec<std::path::PathBuf> {
+            let mut files: Vec<_> = std::fs::read_dir(format!("{root}/{dir}"))
+                .expect("shader folder")
+                .map(|e| e.expect("entry").path())
+                .filter(|p| p.extension().is_some_and(|e| e == "wgsl"))
+                .collect();
+            files.sort();
+            files
+        };
+        let top = wgsl_in("shaders");
+        assert!(!top.is_empty(), "no shaders/*.wgsl");
+        for path in top {
+            let src = std::fs::read_to_string(&path).expect("read");
+            parse(&src, &path.display().to_string());
         }
-        assert!(n >= 1);
+        let parts = wgsl_in("shaders/render");
+        assert_eq!(parts.len(), RENDER_PARTS.len(), "shaders/render/ holds a file RENDER_PARTS does not join");
+        for path in parts {
+            let name = format!("shaders/render/{}", path.file_name().expect("name").to_string_lossy());
+            let part = RENDER_PARTS.iter().find(|p| p.path == name).unwrap_or_else(|| panic!("{name} not joined"));
+            assert_eq!(std::fs::read_to_string(&path).expect("read"), part.source, "{name}");
+            assert!(
+                part.source.ends_with('\n'),
+                "{name} must end with a newline, or its last line joins the next file's first"
+            );
+        }
+        assert_eq!(RENDER_WGSL, RENDER_PARTS.iter().map(|p| p.source).collect::<String>());
+        validate_parts(RENDER_WGSL_PATH, RENDER_PARTS).unwrap_or_else(|e| panic!("{e}"));
+    }
+
+    /// An error in one part of a joined module names that part and the line within it.
+    #[test]
+    fn an_error_in_a_kernel_part_names_the_part_and_its_line() {
+        let a = ShaderPart { path: "shaders/render/a.wgsl", source: "const A: u32 = 1u;\nconst B: u32 = 2u;\n" };
+        for (bad, line) in
+            [("\nfn f() -> u32 {\n    return 1.5;\n}\n", 3), ("fn g() -> u32 {\n    let x = A + B;\n}\n", 1)]
+        {
+            let b = ShaderPart { path: "shaders/render/b.wgsl", source: bad };
+            let text = validate_parts("joined", &[a, b]).expect_err("an error");
+            assert!(text.starts_with(&format!("shaders/render/b.wgsl:{line}:")), "{text:?}");
+        }
+        // The kernel's own parts: a type error planted in field.wgsl is reported there.
+        let mut parts = RENDER_PARTS.to_vec();
+        let field = parts.iter_mut().find(|p| p.path.ends_with("field.wgsl")).expect("field.wgsl");
+        let broken = format!("{}fn broken() -> u32 {{\n    return 1.5;\n}}\n", field.source);
+        let line = field.source.lines().count() + 2;
+        field.source = &broken;
+        let text = validate_parts(RENDER_WGSL_PATH, &parts).expect_err("an error");
+        assert!(text.starts_with(&format!("shaders/render/field.wgsl:{line}:")), "{text}");
     }
 
     #[test]
@@ -185,38 +371,40 @@ mod tests {
         }
     }
 
+    /// (member name, Rust offset) of each named field of a `#[repr(C)]` mirror.
+    macro_rules! members {
+        ($ty:ty; $($field:ident),+ $(,)?) => {
+            [$((stringify!($field), offset_of!($ty, $field))),+]
+        };
+    }
+
     #[test]
     fn render_params_mirror_matches_the_wgsl_struct() {
         let module = parse(RENDER_WGSL, RENDER_WGSL_PATH);
-        let rust: [(&str, usize); 11] = [
-            ("c2w", offset_of!(RenderParams, c2w)),
-            ("intrinsics", offset_of!(RenderParams, intrinsics)),
-            ("image", offset_of!(RenderParams, image)),
-            ("box_min", offset_of!(RenderParams, box_min)),
-            ("box_max", offset_of!(RenderParams, box_max)),
-            ("cube", offset_of!(RenderParams, cube)),
-            ("occupancy", offset_of!(RenderParams, occupancy)),
-            ("thresholds", offset_of!(RenderParams, thresholds)),
-            ("mlp", offset_of!(RenderParams, mlp)),
-            ("weight_offsets", offset_of!(RenderParams, weight_offsets)),
-            ("pass_info", offset_of!(RenderParams, pass_info)),
-        ];
+        let rust = members!(RenderParams; c2w, fx, fy, cx, cy, width, height, grid_levels, grid_features,
+            box_min, step, box_max, jitter, cube_origin, cube_size, occupancy_cells, max_samples,
+            cell_size, min_weight, min_transmittance, _pad0, density_in, density_hidden, colour_hidden,
+            colour_layers, density_offset, colour_offset, _pad1, _pad2, first_pass, walk_per_pass,
+            samples_per_pass, job_count);
         check_struct(&module, "RenderParams", std::mem::size_of::<RenderParams>(), &rust);
     }
 
     #[test]
     fn deform_params_mirror_matches_the_wgsl_struct() {
         let module = parse(RENDER_WGSL, RENDER_WGSL_PATH);
-        let rust: [(&str, usize); 7] = [
-            ("origin", offset_of!(DeformParams, origin)),
-            ("axes", offset_of!(DeformParams, axes)),
-            ("sheet", offset_of!(DeformParams, sheet)),
-            ("flags", offset_of!(DeformParams, flags)),
-            ("rest_grid", offset_of!(DeformParams, rest_grid)),
-            ("u_grid", offset_of!(DeformParams, u_grid)),
-            ("solve", offset_of!(DeformParams, solve)),
-        ];
+        let rust = members!(DeformParams; origin, band, axes, sheet_width, sheet_height, edge_margin,
+            sheet_size, deformed, has_rest, rest_in_plane, any_in_plane, rest_grid, u_grid, accept_rate,
+            tolerance, max_residual, rest_accept_rate);
         check_struct(&module, "DeformParams", std::mem::size_of::<DeformParams>(), &rust);
+        let node_grid = members!(NodeGrid; nx, ny, first, _pad);
+        check_struct(&module, "NodeGrid", std::mem::size_of::<NodeGrid>(), &node_grid);
+    }
+
+    #[test]
+    fn grid_level_mirror_matches_the_wgsl_struct() {
+        let module = parse(RENDER_WGSL, RENDER_WGSL_PATH);
+        let rust = members!(GridLevel; resolution, first_entry, entries, dense);
+        check_struct(&module, "GridLevel", std::mem::size_of::<GridLevel>(), &rust);
     }
 
     #[test]

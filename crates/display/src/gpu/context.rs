@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-/// Storage buffers render.wgsl binds (model, outputs, ray state, deformation, counter,
+/// Storage buffers the render kernel binds (model, outputs, ray state, deformation, counter,
 /// ray jobs); every desktop Vulkan driver and lavapipe allow far more than WebGPU's
 /// default of 8.
 pub const STORAGE_BUFFERS: u32 = 11;

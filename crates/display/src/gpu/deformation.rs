@@ -7,7 +7,7 @@ use selvedge_core::deform::{DeformedSampler, SlopeBounds, RESIDUAL_TOLERANCE};
 use selvedge_types::scene::DisplacementField;
 
 use super::context::{GpuContext, GpuError};
-use crate::shader_types::DeformParams;
+use crate::shader_types::{DeformParams, NodeGrid};
 
 /// The f32 solve stops at this residual, as a fraction of the sheet size: about the
 /// rounding of a point's sheet coordinates (the CPU's f64 solve goes to 1e-11).
@@ -43,6 +43,15 @@ fn push_nodes(out: &mut Vec<[f32; 4]>, f: &DisplacementField) {
     out.extend((0..us.len()).map(|k| [us[k] as f32, ut[k] as f32, un[k] as f32, 0.0]));
 }
 
+/// The grid a missing field reads: 2×2 nodes from the first (the shader never samples it,
+/// but its indices stay in range).
+const EMPTY_GRID: NodeGrid = NodeGrid { nx: 2, ny: 2, first: 0, _pad: 0 };
+
+/// Where `field`'s nodes lie in the node buffer, from node `first`.
+fn node_grid(field: &DisplacementField, first: u32) -> NodeGrid {
+    NodeGrid { nx: field.nx() as u32, ny: field.ny() as u32, first, _pad: 0 }
+}
+
 /// What goes into the deformation's buffers: the uniform, the field nodes, the mask words.
 type Contents = (DeformParams, Vec<[f32; 4]>, Vec<u32>);
 
@@ -57,9 +66,9 @@ fn contents(sampler: &DeformedSampler<'_>) -> Result<Contents, GpuError> {
         Some(r) => {
             push_nodes(&mut nodes, r);
             let l = SlopeBounds::of(r).in_plane_norm();
-            ([r.nx() as u32, r.ny() as u32, 0, 0], moves_in_plane(r), contraction_rate(l))
+            (node_grid(r, 0), moves_in_plane(r), contraction_rate(l))
         }
-        None => ([2, 2, 0, 0], false, 1.0),
+        None => (EMPTY_GRID, false, 1.0),
     };
     let u_first = nodes.len() as u32;
     push_nodes(&mut nodes, u);
@@ -83,23 +92,23 @@ fn contents(sampler: &DeformedSampler<'_>) -> Result<Contents, GpuError> {
     let axis = |v: [f64; 3]| [v[0] as f32, v[1] as f32, v[2] as f32, 0.0];
     let size = rest.size();
     let params = DeformParams {
-        origin: [sheet.origin_m[0] as f32, sheet.origin_m[1] as f32, sheet.origin_m[2] as f32, sheet.band_m as f32],
+        origin: sheet.origin_m.map(|v| v as f32),
+        band: sheet.band_m as f32,
         axes: [axis(sheet.s_axis), axis(sheet.t_axis), axis(sheet.normal())],
-        sheet: [sheet.width_m as f32, sheet.height_m as f32, rest.edge_margin() as f32, size as f32],
-        flags: [
-            1,
-            u32::from(rest.rest_offset().is_some()),
-            u32::from(rest_in_plane),
-            u32::from(rest_in_plane || moves_in_plane(u)),
-        ],
+        sheet_width: sheet.width_m as f32,
+        sheet_height: sheet.height_m as f32,
+        edge_margin: rest.edge_margin() as f32,
+        sheet_size: size as f32,
+        deformed: 1,
+        has_rest: u32::from(rest.rest_offset().is_some()),
+        rest_in_plane: u32::from(rest_in_plane),
+        any_in_plane: u32::from(rest_in_plane || moves_in_plane(u)),
         rest_grid,
-        u_grid: [u.nx() as u32, u.ny() as u32, u_first, 0],
-        solve: [
-            contraction_rate(map.convergence().lipschitz_bound),
-            GPU_SOLVE_TOLERANCE * size as f32,
-            (GPU_RESIDUAL_SLACK * RESIDUAL_TOLERANCE * size) as f32,
-            rest_rate,
-        ],
+        u_grid: node_grid(u, u_first),
+        accept_rate: contraction_rate(map.convergence().lipschitz_bound),
+        tolerance: GPU_SOLVE_TOLERANCE * size as f32,
+        max_residual: (GPU_RESIDUAL_SLACK * RESIDUAL_TOLERANCE * size) as f32,
+        rest_accept_rate: rest_rate,
     };
     let marked: Vec<u32> = sampler.marked_words().iter().flat_map(|w| [*w as u32, (*w >> 32) as u32]).collect();
     Ok((params, nodes, marked))
@@ -108,7 +117,7 @@ fn contents(sampler: &DeformedSampler<'_>) -> Result<Contents, GpuError> {
 impl GpuDeformation {
     /// No deformation: the renderer draws the canonical scene.
     pub fn none(ctx: &GpuContext) -> Self {
-        let params = DeformParams { rest_grid: [2, 2, 0, 0], u_grid: [2, 2, 0, 0], ..bytemuck::Zeroable::zeroed() };
+        let params = DeformParams { rest_grid: EMPTY_GRID, u_grid: EMPTY_GRID, ..bytemuck::Zeroable::zeroed() };
         let nodes = vec![[0f32; 4]; 4];
         Self::create(ctx, &params, &nodes, &[0u32])
     }

@@ -1,8 +1,8 @@
 //! The wgpu renderer (DESIGN §6): a compute pass per frame over the trained model,
 //! uploaded once. [`GpuContext`] finds an adapter and opens a device (a real GPU or
 //! Mesa's lavapipe software Vulkan); [`GpuModel`] holds the model's buffers on it;
-//! [`GpuRenderer`] renders camera views with `shaders/render.wgsl`, writing only the
-//! per-frame uniform; [`GpuDeformation`] holds a deformation of the fabric (rewritten in
+//! [`GpuRenderer`] renders camera views with the render kernel (`shaders/render/`),
+//! writing only the per-frame uniform; [`GpuDeformation`] holds a deformation of the fabric (rewritten in
 //! place when physics sends a new one); [`GpuExecutor`] marches a ray cache's jobs.
 
 mod context;

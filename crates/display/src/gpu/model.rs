@@ -5,7 +5,7 @@ use selvedge_core::model::NerfModel;
 use wgpu::util::DeviceExt;
 
 use super::context::{GpuContext, GpuError};
-use crate::shader_types::{DENSITY_OUT, MAX_WIDTH, SH_COEFFS};
+use crate::shader_types::{GridLevel, DENSITY_OUT, MAX_WIDTH, SH_COEFFS};
 
 /// A [`NerfModel`]'s parameters in device buffers, with the shapes the shader needs.
 pub struct GpuModel {
@@ -65,8 +65,16 @@ impl GpuModel {
         let mut weights = Vec::with_capacity(f.density.params.len() + f.colour.params.len());
         weights.extend_from_slice(&f.density.params);
         weights.extend_from_slice(&f.colour.params);
-        let levels: Vec<[u32; 4]> =
-            grid.levels().iter().map(|l| [l.resolution, l.offset, l.size, u32::from(l.dense)]).collect();
+        let levels: Vec<GridLevel> = grid
+            .levels()
+            .iter()
+            .map(|l| GridLevel {
+                resolution: l.resolution,
+                first_entry: l.offset,
+                entries: l.size,
+                dense: u32::from(l.dense),
+            })
+            .collect();
         // Bit i % 32 of word i / 32 is cell i: the low half of each u64 first.
         let occupancy: Vec<u32> = model.occupancy.bits().iter().flat_map(|w| [*w as u32, (*w >> 32) as u32]).collect();
         let limit = ctx.limits.max_storage_buffer_binding_size;

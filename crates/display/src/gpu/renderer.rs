@@ -1,5 +1,5 @@
-//! The render pipeline of `shaders/render.wgsl`: `march` passes until every ray is done,
-//! then `resolve`; the result read back as a [`RenderedView`] (the same type the CPU
+//! The render pipeline of the render kernel (`shaders/render/*.wgsl`): `march` passes
+//! until every ray is done, then `resolve`; the result read back as a [`RenderedView`] (the same type the CPU
 //! reference renderer returns, so both go through one PNG writer and one metric).
 
 use selvedge_core::model::NerfModel;
@@ -9,7 +9,10 @@ use selvedge_types::camera::Camera;
 use super::context::{GpuContext, GpuError};
 use super::deformation::GpuDeformation;
 use super::model::GpuModel;
-use crate::shader_types::{validate_wgsl, RenderParams, RENDER_WGSL, RENDER_WGSL_PATH, STATE_WORDS, WORKGROUP_SIZE};
+use crate::shader_types::{
+    validate_parts, RenderParams, RENDER_PARTS, RENDER_WGSL, RENDER_WGSL_PATH, STATE_WORDS, WORKGROUP_SIZE,
+};
+use bytemuck::Zeroable;
 
 /// The compiled render pipelines (`march` and `resolve`).
 pub struct GpuRenderer {
@@ -49,10 +52,10 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 }
 
 impl GpuRenderer {
-    /// Compiles the pipeline. A shader error names `shaders/render.wgsl` and the line.
+    /// Compiles the pipeline. A shader error names the kernel file in `shaders/render/` and the line.
     pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
         // Validate with naga first: its message names the file and line, wgpu's would not.
-        validate_wgsl(RENDER_WGSL, RENDER_WGSL_PATH).map_err(GpuError::Operation)?;
+        validate_parts(RENDER_WGSL_PATH, RENDER_PARTS).map_err(GpuError::Operation)?;
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let desc = wgpu::ShaderModuleDescriptor {
@@ -159,16 +162,33 @@ impl GpuRenderer {
         let (lo, hi) = (model.aabb.min, model.aabb.max);
         RenderParams {
             c2w: camera.c2w,
-            intrinsics: [camera.fx, camera.fy, camera.cx, camera.cy],
-            image: [camera.width, camera.height, s.levels, s.features],
-            box_min: [lo.x, lo.y, lo.z, march.step],
-            box_max: [hi.x, hi.y, hi.z, 0.5],
-            cube: [model.cube.origin.x, model.cube.origin.y, model.cube.origin.z, model.cube.scale],
-            occupancy: [rx, ry, rz, march.max_samples.min(u32::MAX as usize) as u32],
-            thresholds: [model.occupancy.cell_size(), opts.min_weight, MIN_TRANSMITTANCE, 0.0],
-            mlp: [s.density_in, s.density_hidden, s.colour_hidden, s.colour_layers],
-            weight_offsets: [s.density_offset, s.colour_offset, 0, 0],
-            pass_info: [1, 0, 0, 0],
+            fx: camera.fx,
+            fy: camera.fy,
+            cx: camera.cx,
+            cy: camera.cy,
+            width: camera.width,
+            height: camera.height,
+            grid_levels: s.levels,
+            grid_features: s.features,
+            box_min: lo.to_array(),
+            step: march.step,
+            box_max: hi.to_array(),
+            jitter: 0.5,
+            cube_origin: model.cube.origin.to_array(),
+            cube_size: model.cube.scale,
+            occupancy_cells: [rx, ry, rz],
+            max_samples: march.max_samples.min(u32::MAX as usize) as u32,
+            cell_size: model.occupancy.cell_size(),
+            min_weight: opts.min_weight,
+            min_transmittance: MIN_TRANSMITTANCE,
+            density_in: s.density_in,
+            density_hidden: s.density_hidden,
+            colour_hidden: s.colour_hidden,
+            colour_layers: s.colour_layers,
+            density_offset: s.density_offset,
+            colour_offset: s.colour_offset,
+            first_pass: 1,
+            ..Zeroable::zeroed()
         }
     }
 
@@ -342,7 +362,10 @@ impl GpuRenderer {
         let max_passes = (extent / march.step).ceil().min(1e7) as u32 + 2;
         let mut pass = 0u32;
         loop {
-            params.pass_info = [u32::from(pass == 0), walk, samples, jobs];
+            params.first_pass = u32::from(pass == 0);
+            params.walk_per_pass = walk;
+            params.samples_per_pass = samples;
+            params.job_count = jobs;
             ctx.queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&params));
             ctx.queue.write_buffer(&target.active, 0, bytemuck::bytes_of(&0u32));
             let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("march") });
