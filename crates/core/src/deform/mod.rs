@@ -8,6 +8,8 @@
 //!   reported), then reads c off the normal coordinate; the residual is ≤ 1e-6 of the
 //!   sheet size. The rest band the fabric left is empty; everything else maps by the
 //!   identity. F = I + ∇u gives view directions (Rᵀ d, R from F = R S) and normals (F⁻ᵀ).
+//! - [`rest_sheet`]: the sheet at rest, its frame, and the slope bounds that say whether
+//!   the in-plane solve is a contraction.
 //! - [`polar`]: a robust 3×3 polar decomposition (R orthonormal with det +1 for every
 //!   finite F, singular and inverted ones included).
 //! - [`sampler`]: world-space ray marching with the canonical occupancy grid, exact under
@@ -20,13 +22,12 @@
 
 pub mod canonical_map;
 pub mod polar;
+pub mod rest_sheet;
 pub mod sampler;
 
-pub use canonical_map::{
-    check_finite, DeformError, FabricPoint, InPlaneConvergence, RestSheet, SampleMap, SheetDeformation, SlopeBounds,
-    RESIDUAL_TOLERANCE,
-};
+pub use canonical_map::{FabricPoint, SampleMap, SheetDeformation, RESIDUAL_TOLERANCE};
 pub use polar::{polar_decomposition, Polar};
+pub use rest_sheet::{check_finite, DeformError, InPlaneConvergence, RestSheet, SlopeBounds};
 pub use sampler::{canonical_dir, DeformedSampler, MapStats};
 
 #[cfg(test)]

@@ -2,6 +2,7 @@ use super::*;
 use crate::deform::tests::{field, press, rest_folds, sheet};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
+use selvedge_types::scene::{SceneSpec, SheetSpec};
 
 const TAN60: f64 = 1.732_050_807_568_877_2;
 
