@@ -34,174 +34,143 @@ fn last_line(text: &str) -> &str {
     text.lines().last().unwrap_or("")
 }
 
-pub(crate) fn bench_deform(root: &Path, args: &[String]) -> Result<()> {
-    let seconds = flag(args, "--seconds").unwrap_or("300");
-    let (out, bin) = bench_setup(root, args, "target/bench-deform")?;
-    let bin = bin.as_str();
-    let p = |s: &str| out.join(s).to_string_lossy().into_owned();
-    // Same seed: identical rest sheet and test cameras; the training views come from the
-    // first scene only.
-    for (k, shape) in SHAPES.iter().enumerate() {
-        let train_views = if k == 0 { "60" } else { "0" };
-        run(
-            root,
-            bin,
-            &[
-                "scene",
-                "--preset",
-                "tapestry",
-                "--out",
-                &p(shape),
-                "--res",
-                "256",
-                "--train-views",
-                train_views,
-                "--test-views",
-                "12",
-                "--seed",
-                "0",
-                "--displacement-shape",
-                shape,
-            ],
-        )?;
-    }
-    // Physics-made fields on the same sheet (the press scene's scene.toml).
-    let scene_toml = out.join(SHAPES[0]).join("scene.toml").to_string_lossy().into_owned();
-    let load = p("press_load.toml");
-    std::fs::write(&load, "[[point]]\nat_m = [0.5, 0.7]\nforce_n = [0.0, 0.0, -1.0]\nradius_m = 0.01\n")?;
-    let press_field = p("press_solver.csv");
-    run(
-        root,
-        bin,
-        &[
-            "physics",
-            "solve",
-            "--scene",
-            &scene_toml,
-            "--load",
-            &load,
-            "--depth-m",
-            "0.06",
-            "--mesh",
-            "64",
-            "--out",
-            &press_field,
-        ],
-    )?;
-    let index = output(
-        root,
-        bin,
-        &[
-            "physics",
-            "simulate",
-            "--scene",
-            &scene_toml,
-            "--wind",
-            "high",
-            "--seconds",
-            "20",
-            "--fps",
-            "5",
-            "--out",
-            &p("wind_sim"),
-            "--json",
-        ],
-    )?;
-    let index: serde_json::Value = serde_json::from_str(last_line(&index)).context("simulate index")?;
-    let frames = index["frames"].as_array().context("frames in the simulate index")?;
-    let peak = frames
-        .iter()
-        .max_by(|a, b| {
-            a["max_abs_u_n_m"].as_f64().unwrap_or(0.0).total_cmp(&b["max_abs_u_n_m"].as_f64().unwrap_or(0.0))
-        })
-        .context("no frames")?;
-    let wind_field =
-        out.join("wind_sim").join(peak["file"].as_str().context("frame file")?).to_string_lossy().into_owned();
-    println!(
-        "## physics fields\npress: 6 cm deep (solver); wind: frame at {:.1} s, max |u_n| {:.3} m\n",
-        peak["time_s"].as_f64().unwrap_or(0.0),
-        peak["max_abs_u_n_m"].as_f64().unwrap_or(0.0)
-    );
-    let physics_fields = [("press-solver", press_field.clone()), ("wind-solver", wind_field.clone())];
-    for (name, field) in &physics_fields {
-        run(
-            root,
-            bin,
-            &[
-                "scene",
-                "--preset",
-                "tapestry",
-                "--out",
-                &p(name),
-                "--res",
-                "256",
-                "--train-views",
-                "0",
-                "--test-views",
-                "12",
-                "--seed",
-                "0",
-                "--displacement",
-                field,
-            ],
-        )?;
-    }
-    let data = p(SHAPES[0]);
-    let model = p("model.safetensors");
-    let train = output(root, bin, &["train", "--data", &data, "--out", &model, "--seconds", seconds, "--json"])?;
-    println!("## training\n```\n{}\n```", last_line(&train));
+/// The binary and the output folder every step of the benchmark uses.
+struct Bench<'a> {
+    root: &'a Path,
+    bin: &'a str,
+    out: &'a Path,
+}
 
-    let render = |data: &str, split: &str, pred: &str, field: Option<&str>| -> Result<String> {
-        let mut a = vec!["render", "--model", &model, "--data", data, "--split", split, "--out", pred, "--json"];
+/// One deformed split's scores: with the field, without it, and the render's figures.
+struct Row {
+    shape: String,
+    psnr: f64,
+    ssim: f64,
+    still_psnr: f64,
+    still_ssim: f64,
+    seconds_per_view: f64,
+    setup_seconds: f64,
+    max_residual_m: f64,
+}
+
+impl Bench<'_> {
+    /// A path in the output folder.
+    fn p(&self, name: &str) -> String {
+        self.out.join(name).to_string_lossy().into_owned()
+    }
+
+    /// `selvedge scene` of the 256² tapestry, seed 0, into `name`, with `extra` flags.
+    fn scene(&self, name: &str, train_views: &str, extra: &[&str]) -> Result<()> {
+        let out = self.p(name);
+        let mut a = vec!["scene", "--preset", "tapestry", "--out", &out, "--res", "256", "--train-views", train_views];
+        a.extend(["--test-views", "12", "--seed", "0"]);
+        a.extend(extra);
+        run(self.root, self.bin, &a)
+    }
+
+    /// The physics-made fields on the press scene's sheet: a fingertip press solved 6 cm
+    /// deep, and the largest-swing frame of 20 s of high wind.
+    fn physics_fields(&self) -> Result<[(String, String); 2]> {
+        let scene_toml = self.out.join(SHAPES[0]).join("scene.toml").to_string_lossy().into_owned();
+        let load = self.p("press_load.toml");
+        std::fs::write(&load, "[[point]]\nat_m = [0.5, 0.7]\nforce_n = [0.0, 0.0, -1.0]\nradius_m = 0.01\n")?;
+        let press_field = self.p("press_solver.csv");
+        let solve = ["physics", "solve", "--scene", &scene_toml, "--load", &load, "--depth-m", "0.06"];
+        run(self.root, self.bin, &[&solve[..], &["--mesh", "64", "--out", &press_field]].concat())?;
+        let sim_dir = self.p("wind_sim");
+        let simulate = ["physics", "simulate", "--scene", &scene_toml, "--wind", "high", "--seconds", "20"];
+        let index =
+            output(self.root, self.bin, &[&simulate[..], &["--fps", "5", "--out", &sim_dir, "--json"]].concat())?;
+        let index: serde_json::Value = serde_json::from_str(last_line(&index)).context("simulate index")?;
+        let frames = index["frames"].as_array().context("frames in the simulate index")?;
+        let swing = |f: &serde_json::Value| f["max_abs_u_n_m"].as_f64().unwrap_or(0.0);
+        let peak = frames.iter().max_by(|a, b| swing(a).total_cmp(&swing(b))).context("no frames")?;
+        let file = peak["file"].as_str().context("frame file")?;
+        let wind_field = self.out.join("wind_sim").join(file).to_string_lossy().into_owned();
+        println!(
+            "## physics fields\npress: 6 cm deep (solver); wind: frame at {:.1} s, max |u_n| {:.3} m\n",
+            peak["time_s"].as_f64().unwrap_or(0.0),
+            swing(peak)
+        );
+        Ok([("press-solver".into(), press_field), ("wind-solver".into(), wind_field)])
+    }
+
+    /// Renders `split` of `data` into `pred` (deformed by `field` when given); the
+    /// render's JSON summary line.
+    fn render(&self, model: &str, data: &str, split: &str, pred: &str, field: Option<&str>) -> Result<String> {
+        let mut a = vec!["render", "--model", model, "--data", data, "--split", split, "--out", pred, "--json"];
         if let Some(f) = field {
             a.extend(["--displacement", f]);
         }
-        Ok(last_line(&output(root, bin, &a)?).to_string())
-    };
-    let eval = |data: &str, split: &str, pred: &str| -> Result<(f64, f64)> {
-        let e = output(root, bin, &["eval", "--data", data, "--split", split, "--pred", pred, "--json"])?;
-        Ok((json_number(&e, "psnr_db")?, json_number(&e, "ssim")?))
-    };
+        Ok(last_line(&output(self.root, self.bin, &a)?).to_string())
+    }
 
-    let r = render(&data, "test", &p("pred_test"), None)?;
-    let (tp, ts) = eval(&data, "test", &p("pred_test"))?;
+    /// PSNR and SSIM of the renders in `pred` against `split` of `data`.
+    fn eval(&self, data: &str, split: &str, pred: &str) -> Result<(f64, f64)> {
+        let e = output(self.root, self.bin, &["eval", "--data", data, "--split", split, "--pred", pred, "--json"])?;
+        Ok((json_number(&e, "psnr_db")?, json_number(&e, "ssim")?))
+    }
+
+    /// Renders and scores the deformed split of scene `shape` with `field` and without.
+    fn score(&self, model: &str, shape: &str, field: &str) -> Result<Row> {
+        let d = self.p(shape);
+        let pred = self.p(&format!("pred_{shape}"));
+        let summary = self.render(model, &d, "deformed_test", &pred, Some(field))?;
+        println!("## render {shape} (summary)\n```\n{summary}\n```");
+        let (psnr, ssim) = self.eval(&d, "deformed_test", &pred)?;
+        let still = self.p(&format!("pred_{shape}_without_field"));
+        self.render(model, &d, "deformed_test", &still, None)?;
+        let (still_psnr, still_ssim) = self.eval(&d, "deformed_test", &still)?;
+        Ok(Row {
+            shape: shape.to_string(),
+            psnr,
+            ssim,
+            still_psnr,
+            still_ssim,
+            seconds_per_view: json_number(&summary, "seconds_per_view")?,
+            setup_seconds: json_number(&summary, "setup_seconds")?,
+            max_residual_m: json_number(&summary, "max_residual_m")?,
+        })
+    }
+}
+
+pub(crate) fn bench_deform(root: &Path, args: &[String]) -> Result<()> {
+    let seconds = flag(args, "--seconds").unwrap_or("300");
+    let (out, bin) = bench_setup(root, args, "target/bench-deform")?;
+    let bench = Bench { root, bin: &bin, out: &out };
+    // Same seed: identical rest sheet and test cameras; the training views come from the
+    // first scene only.
+    for (k, shape) in SHAPES.iter().enumerate() {
+        bench.scene(shape, if k == 0 { "60" } else { "0" }, &["--displacement-shape", shape])?;
+    }
+    let physics_fields = bench.physics_fields()?;
+    for (name, field) in &physics_fields {
+        bench.scene(name, "0", &["--displacement", field])?;
+    }
+    let data = bench.p(SHAPES[0]);
+    let model = bench.p("model.safetensors");
+    let train = output(root, &bin, &["train", "--data", &data, "--out", &model, "--seconds", seconds, "--json"])?;
+    println!("## training\n```\n{}\n```", last_line(&train));
+
+    let r = bench.render(&model, &data, "test", &bench.p("pred_test"), None)?;
+    let (tp, ts) = bench.eval(&data, "test", &bench.p("pred_test"))?;
     let test_spv = json_number(&r, "seconds_per_view")?;
 
-    let mut rows = Vec::new();
     let mut cases: Vec<(String, String)> = SHAPES
         .iter()
         .map(|s| (s.to_string(), out.join(s).join("displacement.csv").to_string_lossy().into_owned()))
         .collect();
-    cases.extend(physics_fields.iter().map(|(n, f)| (n.to_string(), f.clone())));
-    for (shape, field) in &cases {
-        let (shape, field) = (shape.as_str(), field.as_str());
-        let d = p(shape);
-        let pred = p(&format!("pred_{shape}"));
-        let summary = render(&d, "deformed_test", &pred, Some(field))?;
-        println!("## render {shape} (summary)\n```\n{summary}\n```");
-        let (dp, ds) = eval(&d, "deformed_test", &pred)?;
-        let still = p(&format!("pred_{shape}_without_field"));
-        render(&d, "deformed_test", &still, None)?;
-        let (sp, ss) = eval(&d, "deformed_test", &still)?;
-        rows.push((
-            shape,
-            dp,
-            ds,
-            sp,
-            ss,
-            json_number(&summary, "seconds_per_view")?,
-            json_number(&summary, "setup_seconds")?,
-            json_number(&summary, "max_residual_m")?,
-        ));
-    }
+    cases.extend(physics_fields);
+    let rows = cases.iter().map(|(shape, field)| bench.score(&model, shape, field)).collect::<Result<Vec<_>>>()?;
 
     println!("## deformed rendering, 256², 12 views, {seconds} s of training\n");
     println!("| split | PSNR (dB) | SSIM | without the field: PSNR / SSIM | s/view | setup s | max residual (m) |");
     println!("|---|---:|---:|---:|---:|---:|---:|");
     println!("| test (undeformed) | {tp:.2} | {ts:.4} | — | {test_spv:.3} | — | — |");
-    for (shape, dp, ds, sp, ss, spv, setup, res) in rows {
+    for r in rows {
         println!(
-            "| deformed_test, {shape} | {dp:.2} | {ds:.4} | {sp:.2} / {ss:.4} | {spv:.3} | {setup:.3} | {res:.1e} |"
+            "| deformed_test, {} | {:.2} | {:.4} | {:.2} / {:.4} | {:.3} | {:.3} | {:.1e} |",
+            r.shape, r.psnr, r.ssim, r.still_psnr, r.still_ssim, r.seconds_per_view, r.setup_seconds, r.max_residual_m
         );
     }
     println!("\ntargets: PSNR ≥ 28 dB and SSIM ≥ 0.92 on both shapes");
