@@ -27,7 +27,7 @@ use selvedge_display::ray_cache::{CpuExecutor, FrameCounts, RayCache, SceneChang
 use selvedge_synth::shapes::{PressShape, SHAPE_SPACING_M};
 use selvedge_types::camera::Camera;
 use selvedge_types::scene::DisplacementField;
-use selvedge_types::{Clock, MaterialRegion, MonotonicClock, SheetChange};
+use selvedge_types::{Clock, MaterialRegion, MonotonicClock, SheetChange, Timestamp};
 
 fn over_white(v: &RenderedView) -> Vec<f32> {
     v.rgba.chunks_exact(4).flat_map(|p| [0, 1, 2].map(|c| p[c] * p[3] + (1.0 - p[3]))).collect()
@@ -200,56 +200,71 @@ fn report(name: &str, frames: &[Frame], n: usize) {
     );
 }
 
-fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    if args.len() < 3 {
-        eprintln!("usage: ray_cache_bench MODEL DATA [--size N] [--frames K] [--gpu]");
-        std::process::exit(2);
-    }
-    let model: NerfModel = checkpoint::load(Path::new(&args[1])).unwrap_or_else(|e| fail(e.to_string()));
-    let data = Path::new(&args[2]);
-    let number = |name: &str, default: u32| match flag(&args, name) {
-        None => default,
-        Some(s) => s.parse().ok().filter(|v| *v > 0).unwrap_or_else(|| fail(format!("{name} {s:?} is not a count"))),
-    };
-    let size = number("--size", 512);
-    let frames_per = number("--frames", 10) as usize;
-    let (_, rest) = RestSheet::from_scene_file(&data.join("scene.toml")).unwrap_or_else(|e| fail(e.to_string()));
-    let cams = Dataset::load_cameras_only(data, "test").unwrap_or_else(|e| fail(e.to_string()));
-    let Some(first) = cams.frames.first() else { fail("the test split has no views".into()) };
-    let cam0 = first.camera.resized(size, size);
-    let opts = RenderOptions::default();
-    let clock = MonotonicClock::new();
-    let n = (size * size) as usize;
-    let ms = |t0| clock.now().seconds_since(t0) * 1e3;
-    let backend = if args.iter().any(|a| a == "--gpu") {
-        let ctx = GpuContext::new().unwrap_or_else(|e| fail(e.to_string()));
-        let renderer = GpuRenderer::new(&ctx).unwrap_or_else(|e| fail(e.to_string()));
-        let gpu = GpuModel::upload(&ctx, &model).unwrap_or_else(|e| fail(e.to_string()));
-        let target = renderer.target(&ctx, size, size).unwrap_or_else(|e| fail(e.to_string()));
-        // One frame first: the driver compiles the pipelines on first use.
-        let _ = renderer.render(&ctx, &model, &gpu, None, &cam0.resized(16, 16), &opts);
-        Backend::Gpu(Box::new(GpuParts { ctx, renderer, gpu, target }))
-    } else {
-        Backend::Cpu
-    };
+/// What every scenario shares: the model, its rest sheet, who marches, the first camera.
+struct Bench {
+    model: NerfModel,
+    rest: RestSheet,
+    backend: Backend,
+    cam0: Camera,
+    opts: RenderOptions,
+    size: u32,
+    frames: usize,
+    clock: MonotonicClock,
+}
 
-    // (s) Static view, (b) orbit and (c) pinch zoom: camera steps over the scene at rest
-    // (the identity step for the static view: a full render every frame; cached, every
-    // pixel is reused).
-    let motion = |step: &dyn Fn(&Camera) -> Camera| -> Vec<Frame> {
-        let mut cache = RayCache::new(size, size);
-        let mut cam = cam0;
-        backend.cached(&mut cache, &model, &cam, &SceneChange::Unchanged, None, None, opts);
+impl Bench {
+    /// Reads the model and the dataset's first test camera, and opens the backend.
+    fn open(args: &[String]) -> Bench {
+        let model: NerfModel = checkpoint::load(Path::new(&args[1])).unwrap_or_else(|e| fail(e.to_string()));
+        let data = Path::new(&args[2]);
+        let number = |name: &str, default: u32| match flag(args, name) {
+            None => default,
+            Some(s) => {
+                s.parse().ok().filter(|v| *v > 0).unwrap_or_else(|| fail(format!("{name} {s:?} is not a count")))
+            }
+        };
+        let size = number("--size", 512);
+        let frames = number("--frames", 10) as usize;
+        let (_, rest) = RestSheet::from_scene_file(&data.join("scene.toml")).unwrap_or_else(|e| fail(e.to_string()));
+        let cams = Dataset::load_cameras_only(data, "test").unwrap_or_else(|e| fail(e.to_string()));
+        let Some(first) = cams.frames.first() else { fail("the test split has no views".into()) };
+        let cam0 = first.camera.resized(size, size);
+        let opts = RenderOptions::default();
+        let backend = if args.iter().any(|a| a == "--gpu") {
+            let ctx = GpuContext::new().unwrap_or_else(|e| fail(e.to_string()));
+            let renderer = GpuRenderer::new(&ctx).unwrap_or_else(|e| fail(e.to_string()));
+            let gpu = GpuModel::upload(&ctx, &model).unwrap_or_else(|e| fail(e.to_string()));
+            let target = renderer.target(&ctx, size, size).unwrap_or_else(|e| fail(e.to_string()));
+            // One frame first: the driver compiles the pipelines on first use.
+            let _ = renderer.render(&ctx, &model, &gpu, None, &cam0.resized(16, 16), &opts);
+            Backend::Gpu(Box::new(GpuParts { ctx, renderer, gpu, target }))
+        } else {
+            Backend::Cpu
+        };
+        Bench { model, rest, backend, cam0, opts, size, frames, clock: MonotonicClock::new() }
+    }
+
+    fn ms(&self, t0: Timestamp) -> f64 {
+        self.clock.now().seconds_since(t0) * 1e3
+    }
+
+    /// (s) Static view, (b) orbit and (c) pinch zoom: camera steps over the scene at rest
+    /// (the identity step for the static view: a full render every frame; cached, every
+    /// pixel is reused).
+    fn motion(&self, step: &dyn Fn(&Camera) -> Camera) -> Vec<Frame> {
+        let (backend, model, opts) = (&self.backend, &self.model, self.opts);
+        let mut cache = RayCache::new(self.size, self.size);
+        let mut cam = self.cam0;
+        backend.cached(&mut cache, model, &cam, &SceneChange::Unchanged, None, None, opts);
         let mut out = Vec::new();
-        for _ in 0..frames_per {
+        for _ in 0..self.frames {
             cam = step(&cam);
-            let t0 = clock.now();
-            let (got, counts) = backend.cached(&mut cache, &model, &cam, &SceneChange::Unchanged, None, None, opts);
-            let cached_ms = ms(t0);
-            let t0 = clock.now();
-            let full = backend.full(&model, &cam, None, None, &opts);
-            let full_ms = ms(t0);
+            let t0 = self.clock.now();
+            let (got, counts) = backend.cached(&mut cache, model, &cam, &SceneChange::Unchanged, None, None, opts);
+            let cached_ms = self.ms(t0);
+            let t0 = self.clock.now();
+            let full = backend.full(model, &cam, None, None, &opts);
+            let full_ms = self.ms(t0);
             out.push(Frame {
                 cached_ms,
                 full_ms,
@@ -260,68 +275,89 @@ fn main() {
             });
         }
         out
-    };
-    let static_frames = motion(&|c| *c);
+    }
 
-    // (a) Still view, a press deepening at the sheet centre.
-    let sheet = rest.sheet().clone();
-    let press = |depth_m: f64| PressShape {
-        centre_m: [0.5 * sheet.width_m, 0.5 * sheet.height_m],
-        radius_m: 0.08,
-        depth_m,
-        pull_m: 0.003,
-    };
-    let region = {
+    /// The press fields 2 mm → 2 cm deep at the sheet centre (R 8 cm), after the rest
+    /// state on the same grid, and the material region they change.
+    fn press_fields(&self) -> (Vec<DisplacementField>, MaterialRegion) {
+        let sheet = self.rest.sheet();
+        let press = |depth_m: f64| PressShape {
+            centre_m: [0.5 * sheet.width_m, 0.5 * sheet.height_m],
+            radius_m: 0.08,
+            depth_m,
+            pull_m: 0.003,
+        };
         let p = press(0.0);
-        MaterialRegion {
+        let region = MaterialRegion {
             s_min: p.centre_m[0] - p.radius_m,
             s_max: p.centre_m[0] + p.radius_m,
             t_min: p.centre_m[1] - p.radius_m,
             t_max: p.centre_m[1] + p.radius_m,
-        }
-    };
-    let mut fields: Vec<DisplacementField> = (1..=frames_per)
-        .map(|k| {
-            let depth = 0.02 * k as f64 / frames_per as f64;
-            press(depth).field(&sheet, SHAPE_SPACING_M).unwrap_or_else(|e| fail(e.to_string()))
-        })
-        .collect();
-    // The rest state on the same grid (the region bounds grow by one node spacing).
-    let zero = DisplacementField::zeros(fields[0].nx(), fields[0].ny(), sheet.width_m, sheet.height_m)
-        .unwrap_or_else(|e| fail(e.to_string()));
-    fields.insert(0, zero);
-    let maps: Vec<_> = fields.iter().map(|f| rest.deform(f, "press").unwrap_or_else(|e| fail(e.to_string()))).collect();
-    let mut cache = RayCache::new(size, size);
-    backend.cached(&mut cache, &model, &cam0, &SceneChange::Unchanged, None, None, opts);
-    let mut press_frames = Vec::new();
-    let mut on_device = None;
-    for k in 1..=frames_per {
-        let t0 = clock.now();
-        let sampler = model.deformed_sampler(&maps[k]);
-        backend.upload(&sampler, &mut on_device);
-        let setup_ms = ms(t0);
-        let t0 = clock.now();
-        let change = SceneChange::deformation(&maps[k - 1], &maps[k], &SheetChange::Within(region));
-        let (got, counts) =
-            backend.cached(&mut cache, &model, &cam0, &change, Some(&sampler), on_device.as_ref(), opts);
-        let cached_ms = ms(t0);
-        let t0 = clock.now();
-        let full = backend.full(&model, &cam0, Some(&sampler), on_device.as_ref(), &opts);
-        let full_ms = ms(t0);
-        press_frames.push(Frame {
-            cached_ms,
-            full_ms,
-            setup_ms,
-            psnr_db: psnr_db(&got, &full),
-            counts,
-            full_samples: full.density_samples,
-        });
+        };
+        let mut fields: Vec<DisplacementField> = (1..=self.frames)
+            .map(|k| {
+                let depth = 0.02 * k as f64 / self.frames as f64;
+                press(depth).field(sheet, SHAPE_SPACING_M).unwrap_or_else(|e| fail(e.to_string()))
+            })
+            .collect();
+        // The rest state on the same grid (the region bounds grow by one node spacing).
+        let zero = DisplacementField::zeros(fields[0].nx(), fields[0].ny(), sheet.width_m, sheet.height_m)
+            .unwrap_or_else(|e| fail(e.to_string()));
+        fields.insert(0, zero);
+        (fields, region)
     }
 
-    let orbit_frames = motion(&|c| orbit(c, 0.5));
-    let zoom_frames = motion(&|c| Camera { fx: c.fx * 1.02, fy: c.fy * 1.02, ..*c });
+    /// (a) Still view, a press deepening at the sheet centre.
+    fn press(&self) -> Vec<Frame> {
+        let (backend, model, opts, cam0) = (&self.backend, &self.model, self.opts, &self.cam0);
+        let (fields, region) = self.press_fields();
+        let maps: Vec<_> =
+            fields.iter().map(|f| self.rest.deform(f, "press").unwrap_or_else(|e| fail(e.to_string()))).collect();
+        let mut cache = RayCache::new(self.size, self.size);
+        backend.cached(&mut cache, model, cam0, &SceneChange::Unchanged, None, None, opts);
+        let mut frames = Vec::new();
+        let mut on_device = None;
+        for k in 1..=self.frames {
+            let t0 = self.clock.now();
+            let sampler = model.deformed_sampler(&maps[k]);
+            backend.upload(&sampler, &mut on_device);
+            let setup_ms = self.ms(t0);
+            let t0 = self.clock.now();
+            let change = SceneChange::deformation(&maps[k - 1], &maps[k], &SheetChange::Within(region));
+            let (got, counts) =
+                backend.cached(&mut cache, model, cam0, &change, Some(&sampler), on_device.as_ref(), opts);
+            let cached_ms = self.ms(t0);
+            let t0 = self.clock.now();
+            let full = backend.full(model, cam0, Some(&sampler), on_device.as_ref(), &opts);
+            let full_ms = self.ms(t0);
+            frames.push(Frame {
+                cached_ms,
+                full_ms,
+                setup_ms,
+                psnr_db: psnr_db(&got, &full),
+                counts,
+                full_samples: full.density_samples,
+            });
+        }
+        frames
+    }
+}
 
-    println!("### Ray cache, {size}×{size}, {}, {frames_per} frames per scenario\n", backend.name());
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.len() < 3 {
+        eprintln!("usage: ray_cache_bench MODEL DATA [--size N] [--frames K] [--gpu]");
+        std::process::exit(2);
+    }
+    let bench = Bench::open(&args);
+    let static_frames = bench.motion(&|c| *c);
+    let press_frames = bench.press();
+    let orbit_frames = bench.motion(&|c| orbit(c, 0.5));
+    let zoom_frames = bench.motion(&|c| Camera { fx: c.fx * 1.02, fy: c.fy * 1.02, ..*c });
+    let (size, frames_per) = (bench.size, bench.frames);
+    let n = (size * size) as usize;
+
+    println!("### Ray cache, {size}×{size}, {}, {frames_per} frames per scenario\n", bench.backend.name());
     println!(
         "| scenario | cached frame (ms) | full render (ms) | speed-up | PSNR vs full, worst / mean (dB) | reused / repaired / re-marched / fallback (% px) | density samples per px, cached / full | deformation setup (ms, both) |"
     );
@@ -344,7 +380,12 @@ fn main() {
     };
     println!("| full render | {} | {} |", fps(&static_frames, true), fps(&zoom_frames, true));
     println!("| ray cache | {} | {} |", fps(&static_frames, false), fps(&zoom_frames, false));
-    for (name, frames) in [("press", &press_frames), ("orbit", &orbit_frames), ("zoom", &zoom_frames)] {
+    print_reasons(&[("press", &press_frames), ("orbit", &orbit_frames), ("zoom", &zoom_frames)]);
+}
+
+/// Per scenario and frame, why pixels were re-marched.
+fn print_reasons(scenarios: &[(&str, &Vec<Frame>)]) {
+    for (name, frames) in scenarios {
         let p = frames.iter().map(|f| f.counts.plan).fold((0, 0, 0, 0, 0, 0), |a, c| {
             (
                 a.0 + c.dirty,
