@@ -35,17 +35,41 @@ fn press() -> LoadCase {
     LoadCase { points: vec![PointLoad { at: [0.5, 0.7], force: [0.0, 0.0, -1.0], radius: 0.01 }], ..Default::default() }
 }
 
+/// Relative L2 difference of `a` from `b` over a 51 × 71 grid of the 1.0 × 1.4 m sheet.
+fn relative_l2_on_grid(a: impl Fn(f64, f64) -> f64, b: impl Fn(f64, f64) -> f64) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for j in 0..=70 {
+        for i in 0..=50 {
+            let (x, y) = (i as f64 / 50.0, j as f64 / 50.0);
+            let (a, b) = (a(x, y), b(x, y));
+            num += (a - b) * (a - b);
+            den += b * b;
+        }
+    }
+    (num / den).sqrt()
+}
+
 fn main() {
     let clock = MonotonicClock::new();
     let sheet = tapestry();
     let load = press();
+    solver_section(&sheet, &load, &clock);
+    point_force_section(&sheet, &clock);
+    if let Some((solver, basis)) = modal_section(&sheet, &clock) {
+        realtime_section(&sheet, &load, &solver, &basis, &clock);
+    }
+    network_section(&sheet, &clock);
+}
+
+/// The static solve of the 1 N press on uniform meshes against a 192-element reference.
+fn solver_section(sheet: &Sheet, load: &LoadCase, clock: &MonotonicClock) {
     println!(
         "### Sheet solver on uniform meshes (tapestry 1.0 × 1.4 m, wool, pinned top, hanging under gravity; 1 N press, 1 cm contact)\n"
     );
     let reference = {
         let s = SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(192, sheet.size))
             .unwrap_or_else(|e| panic!("{e}"));
-        let u = s.solve(&load).unwrap_or_else(|e| panic!("{e}"));
+        let u = s.solve(load).unwrap_or_else(|e| panic!("{e}"));
         (u.max_abs_normal(&[[0.5, 0.7]]).0, u)
     };
     println!("| mesh (elements) | unknowns | assemble + factor + solve | max \\|u_n\\| | error vs 192 mesh (peak) | relative L2 error (field) |");
@@ -54,19 +78,10 @@ fn main() {
         let t0 = clock.now();
         let s =
             SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(n, sheet.size)).unwrap_or_else(|e| panic!("{e}"));
-        let u = s.solve(&load).unwrap_or_else(|e| panic!("{e}"));
+        let u = s.solve(load).unwrap_or_else(|e| panic!("{e}"));
         let secs = clock.now().seconds_since(t0);
         let (w, _) = u.max_abs_normal(&[[0.5, 0.7]]);
-        let (mut num, mut den) = (0.0, 0.0);
-        for j in 0..=70 {
-            for i in 0..=50 {
-                let (x, y) = (i as f64 / 50.0, j as f64 / 50.0);
-                let a = u.sample(x, y)[2];
-                let b = reference.1.sample(x, y)[2];
-                num += (a - b) * (a - b);
-                den += b * b;
-            }
-        }
+        let l2 = relative_l2_on_grid(|x, y| u.sample(x, y)[2], |x, y| reference.1.sample(x, y)[2]);
         println!(
             "| {:?} | {} | {:.1} ms | {:.4e} m | {:.3} % | {:.3} % |",
             s.mesh().cells,
@@ -74,9 +89,13 @@ fn main() {
             secs * 1e3,
             w,
             100.0 * (w - reference.0).abs() / reference.0,
-            100.0 * (num / den).sqrt()
+            100.0 * l2
         );
     }
+}
+
+/// A point force on uniform meshes and on meshes graded around it.
+fn point_force_section(sheet: &Sheet, clock: &MonotonicClock) {
     println!("\nThe same with a point force (no contact area), uniform meshes against meshes graded around the force (`physics solve` default):\n");
     println!("| mesh | unknowns | time | max \\|u_n\\| | change vs previous row |");
     println!("|---|---|---|---|---|");
@@ -87,7 +106,7 @@ fn main() {
     for graded in [false, true] {
         let mut prev = None;
         for n in [24, 48, 96] {
-            let mesh = if graded { mesh_for_load(&sheet, n, &point) } else { SheetMesh::with_long_side(n, sheet.size) };
+            let mesh = if graded { mesh_for_load(sheet, n, &point) } else { SheetMesh::with_long_side(n, sheet.size) };
             let t0 = clock.now();
             let s = SheetSolver::new(sheet.clone(), mesh).unwrap_or_else(|e| panic!("{e}"));
             let u = s.solve(&point).unwrap_or_else(|e| panic!("{e}"));
@@ -105,6 +124,10 @@ fn main() {
             prev = Some(w);
         }
     }
+}
+
+/// The modal basis (K = 64) at two mesh sizes; the finer solver and basis.
+fn modal_section(sheet: &Sheet, clock: &MonotonicClock) -> Option<(SheetSolver, ModalBasis)> {
     println!("\n### Modal precompute (K = 64 lowest modes, shift-invert Lanczos)\n");
     println!("| mesh | transverse unknowns | time | f₁ | f₆₄ |");
     println!("|---|---|---|---|---|");
@@ -126,11 +149,15 @@ fn main() {
         );
         kept = Some((s, b));
     }
-    let Some((solver, basis)) = kept else { return };
+    kept
+}
+
+/// The per-step and per-frame costs of the modal dynamics, and its truncation error.
+fn realtime_section(sheet: &Sheet, load: &LoadCase, solver: &SheetSolver, basis: &ModalBasis, clock: &MonotonicClock) {
     println!("\n### Real-time costs (mesh {:?}, K = {})\n", solver.mesh().cells, basis.len());
-    let mut d = ModalDynamics::new(&basis, 1e-3).unwrap_or_else(|e| panic!("{e}"));
+    let mut d = ModalDynamics::new(basis, 1e-3).unwrap_or_else(|e| panic!("{e}"));
     let mut f = vec![0.0; basis.len()];
-    basis.modal_forces(&load, &mut f);
+    basis.modal_forces(load, &mut f);
     let steps = 2_000_000;
     let t0 = clock.now();
     for _ in 0..steps {
@@ -142,32 +169,23 @@ fn main() {
     let reps = 2000;
     let t0 = clock.now();
     for _ in 0..reps {
-        d.displacement_into(&basis, &mut field).unwrap_or_else(|e| panic!("{e}"));
+        d.displacement_into(basis, &mut field).unwrap_or_else(|e| panic!("{e}"));
         std::hint::black_box(&field);
     }
     let eval_ms = clock.now().seconds_since(t0) / reps as f64 * 1e3;
     let reps_f = 2000;
     let t0 = clock.now();
     for _ in 0..reps_f {
-        basis.modal_forces(std::hint::black_box(&load), &mut f);
+        basis.modal_forces(std::hint::black_box(load), &mut f);
     }
     let force_ms = clock.now().seconds_since(t0) / reps_f as f64 * 1e3;
     // Modal truncation: static answer of the kept modes against the full static solve.
-    let u = solver.solve(&load).unwrap_or_else(|e| panic!("{e}"));
+    let u = solver.solve(load).unwrap_or_else(|e| panic!("{e}"));
     let omega = basis.angular_frequencies();
     let modal_at = |s: f64, t: f64| -> f64 {
         (0..basis.len()).map(|k| f[k] / (omega[k] * omega[k]) * basis.shape_at(k, s, t)).sum()
     };
-    let (mut num, mut den) = (0.0, 0.0);
-    for j in 0..=70 {
-        for i in 0..=50 {
-            let (x, y) = (i as f64 / 50.0, j as f64 / 50.0);
-            let a = modal_at(x, y);
-            let b = u.sample(x, y)[2];
-            num += (a - b) * (a - b);
-            den += b * b;
-        }
-    }
+    let l2 = relative_l2_on_grid(modal_at, |x, y| u.sample(x, y)[2]);
     println!("| quantity | cost | target |");
     println!("|---|---|---|");
     println!("| modal step (K = {}, one 1 ms step) | {:.3} µs | ≤ 20 µs |", basis.len(), step_us);
@@ -177,11 +195,9 @@ fn main() {
         "\nModal truncation (K = {}): static response of the kept modes vs the full static solve under the press: \
          relative L2 error {:.2} %, at the press {:.2} %.",
         basis.len(),
-        100.0 * (num / den).sqrt(),
+        100.0 * l2,
         100.0 * (modal_at(0.5, 0.7) - u.sample(0.5, 0.7)[2]).abs() / u.sample(0.5, 0.7)[2].abs()
     );
-
-    network_section(&sheet, &clock);
 }
 
 /// The deformation network against the solver on the tapestry touch, with both costs.
