@@ -5,7 +5,7 @@
 //! deformation is what matches.
 
 use selvedge_core::rgba::RgbaImage;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn selvedge(args: &[&str]) -> String {
@@ -75,43 +75,69 @@ fn eval(scene: &Path, split: &str, pred: &Path) -> (f64, f64) {
     (v["psnr_db"].as_f64().expect("psnr_db"), v["ssim"].as_f64().expect("ssim"))
 }
 
-#[test]
-fn pressed_tapestry_matches_its_ground_truth() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let scene = dir.path().join("scene");
-    let model = dir.path().join("m.safetensors");
-    selvedge(&[
-        "scene",
-        "--preset",
-        "tapestry",
-        "--out",
-        s(&scene),
-        "--res",
-        "96",
-        "--train-views",
-        "16",
-        "--test-views",
-        "3",
-        "--displacement-shape",
-        "press",
-    ]);
-    let field = scene.join("displacement.csv");
-    assert!(field.is_file() && scene.join("transforms_deformed_test.json").is_file());
-    selvedge(&["train", "--data", s(&scene), "--out", s(&model), "--steps", "300", "--json"]);
+/// The tapestry pressed 6 cm at 96² (16 train / 3 test views), trained 300 steps.
+struct Pressed {
+    dir: tempfile::TempDir,
+    scene: PathBuf,
+    model: PathBuf,
+    field: PathBuf,
+}
 
-    let deformed = dir.path().join("deformed");
+impl Pressed {
+    fn make() -> Pressed {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let scene = dir.path().join("scene");
+        let model = dir.path().join("m.safetensors");
+        selvedge(&[
+            "scene",
+            "--preset",
+            "tapestry",
+            "--out",
+            s(&scene),
+            "--res",
+            "96",
+            "--train-views",
+            "16",
+            "--test-views",
+            "3",
+            "--displacement-shape",
+            "press",
+        ]);
+        let field = scene.join("displacement.csv");
+        assert!(field.is_file() && scene.join("transforms_deformed_test.json").is_file());
+        selvedge(&["train", "--data", s(&scene), "--out", s(&model), "--steps", "300", "--json"]);
+        Pressed { dir, scene, model, field }
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+}
+
+/// Renders of the deformed_test split: CPU with and without the field, GPU without and
+/// with it.
+struct Renders {
+    deformed: PathBuf,
+    still: PathBuf,
+    on_gpu: PathBuf,
+    deformed_gpu: PathBuf,
+}
+
+/// The CPU render with the field: every point resolved, to the solve's tolerance.
+fn cpu_deformed_render(fx: &Pressed) -> PathBuf {
+    let deformed = fx.path("deformed");
     let out = selvedge(&[
         "render",
         "--model",
-        s(&model),
+        s(&fx.model),
         "--data",
-        s(&scene),
+        s(&fx.scene),
         "--split",
         "deformed_test",
         "--out",
         s(&deformed),
         "--displacement",
-        s(&field),
+        s(&fx.field),
         "--json",
     ]);
     let summary: serde_json::Value = serde_json::from_str(out.lines().last().expect("summary")).expect("JSON");
@@ -124,16 +150,45 @@ fn pressed_tapestry_matches_its_ground_truth() {
     eprintln!("deformed render: {}", d["samples"]);
     assert!(d["samples"]["max_residual_m"].as_f64().is_some_and(|r| r <= 1.4e-10), "{summary}");
 
-    let still = dir.path().join("still");
-    selvedge(&["render", "--model", s(&model), "--data", s(&scene), "--split", "deformed_test", "--out", s(&still)]);
+    deformed
+}
+
+/// Each PNG of `a` against the same-named one of `b`: at least 85 dB apart, three views.
+fn assert_gpu_matches_cpu(cpu: &Path, gpu: &Path, what: &str) {
+    let mut compared = 0;
+    for entry in std::fs::read_dir(cpu).expect("renders") {
+        let name = entry.expect("entry").file_name();
+        let (a, b) = (composite(&cpu.join(&name)), composite(&gpu.join(&name)));
+        let p = selvedge_core::metrics::psnr(&a, &b).expect("same size");
+        eprintln!("{} {what}: GPU vs CPU {p:.1} dB", name.to_string_lossy());
+        assert!(p >= 85.0, "{} {what}: GPU vs CPU {p:.2} dB < 85", name.to_string_lossy());
+        compared += 1;
+    }
+    assert_eq!(compared, 3, "three {what} views");
+}
+
+/// The still and pressed views on the GPU (lavapipe in CI) against the CPU's.
+fn gpu_renders(fx: &Pressed, deformed: PathBuf) -> Renders {
+    let still = fx.path("still");
+    selvedge(&[
+        "render",
+        "--model",
+        s(&fx.model),
+        "--data",
+        s(&fx.scene),
+        "--split",
+        "deformed_test",
+        "--out",
+        s(&still),
+    ]);
     // The same views on the GPU (lavapipe in CI): within 45 dB of the CPU reference.
-    let on_gpu = dir.path().join("gpu");
+    let on_gpu = fx.path("gpu");
     let out = selvedge(&[
         "render",
         "--model",
-        s(&model),
+        s(&fx.model),
         "--data",
-        s(&scene),
+        s(&fx.scene),
         "--split",
         "deformed_test",
         "--out",
@@ -148,48 +203,36 @@ fn pressed_tapestry_matches_its_ground_truth() {
         "render --gpu fell back to {renderer:?}: this test needs a Vulkan adapter (apt-get install mesa-vulkan-drivers libvulkan1)"
     );
     // Measured: identical on two views, 91.5 dB on the third; the floor sits just below.
-    let mut compared = 0;
-    for entry in std::fs::read_dir(&still).expect("still renders") {
-        let name = entry.expect("entry").file_name();
-        let (a, b) = (composite(&still.join(&name)), composite(&on_gpu.join(&name)));
-        let p = selvedge_core::metrics::psnr(&a, &b).expect("same size");
-        eprintln!("{}: GPU vs CPU {p:.1} dB", name.to_string_lossy());
-        assert!(p >= 85.0, "{}: GPU vs CPU {p:.2} dB < 85", name.to_string_lossy());
-        compared += 1;
-    }
-    assert_eq!(compared, 3, "three deformed_test views");
+    assert_gpu_matches_cpu(&still, &on_gpu, "still");
     // The pressed views on the GPU against the CPU's deformed renders.
-    let deformed_gpu = dir.path().join("deformed_gpu");
+    let deformed_gpu = fx.path("deformed_gpu");
     let out = selvedge(&[
         "render",
         "--model",
-        s(&model),
+        s(&fx.model),
         "--data",
-        s(&scene),
+        s(&fx.scene),
         "--split",
         "deformed_test",
         "--out",
         s(&deformed_gpu),
         "--displacement",
-        s(&field),
+        s(&fx.field),
         "--gpu",
         "--json",
     ]);
     let summary: serde_json::Value = serde_json::from_str(out.lines().last().expect("summary")).expect("JSON");
     assert!(summary["renderer"].as_str().unwrap_or("").starts_with("gpu:"), "{summary}");
-    let mut compared = 0;
-    for entry in std::fs::read_dir(&deformed).expect("deformed renders") {
-        let name = entry.expect("entry").file_name();
-        let (a, b) = (composite(&deformed.join(&name)), composite(&deformed_gpu.join(&name)));
-        let p = selvedge_core::metrics::psnr(&a, &b).expect("same size");
-        eprintln!("{} pressed: GPU vs CPU {p:.1} dB", name.to_string_lossy());
-        assert!(p >= 85.0, "{} pressed: GPU vs CPU {p:.2} dB < 85", name.to_string_lossy());
-        compared += 1;
-    }
-    assert_eq!(compared, 3, "three pressed views");
-    // The station window under Xvfb: its presented frame against the headless GPU render.
-    let shot = dir.path().join("window.png");
-    let report = view_under_xvfb(&model, &scene, &["--frames", "3", "--screenshot", s(&shot)]);
+    assert_gpu_matches_cpu(&deformed, &deformed_gpu, "pressed");
+    Renders { deformed, still, on_gpu, deformed_gpu }
+}
+
+/// The station window under Xvfb: still, pressed and orbited frames against headless
+/// GPU renders.
+fn window_frames(fx: &Pressed, r: &Renders) {
+    let (on_gpu, deformed_gpu) = (&r.on_gpu, &r.deformed_gpu);
+    let shot = fx.path("window.png");
+    let report = view_under_xvfb(&fx.model, &fx.scene, &["--frames", "3", "--screenshot", s(&shot)]);
     assert_eq!(report["report"]["frames"], 3, "{report}");
     assert_eq!(report["report"]["screenshot"][1], true, "the screenshot is read from the presented surface: {report}");
     let name = format!("{}.png", report["view"].as_str().expect("view name"));
@@ -198,11 +241,11 @@ fn pressed_tapestry_matches_its_ground_truth() {
     // Measured 65.1 dB (the window's 8-bit surface against the headless PNG).
     assert!(p >= 60.0, "window screenshot vs headless render: {p:.2} dB");
     // The pressed fabric in the window: its frame against the headless pressed GPU render.
-    let pressed_shot = dir.path().join("window_pressed.png");
+    let pressed_shot = fx.path("window_pressed.png");
     let report = view_under_xvfb(
-        &model,
-        &scene,
-        &["--frames", "2", "--displacement", s(&field), "--screenshot", s(&pressed_shot)],
+        &fx.model,
+        &fx.scene,
+        &["--frames", "2", "--displacement", s(&fx.field), "--screenshot", s(&pressed_shot)],
     );
     let name = format!("{}.png", report["view"].as_str().expect("view name"));
     let pressed_png = composite(&pressed_shot);
@@ -217,10 +260,10 @@ fn pressed_tapestry_matches_its_ground_truth() {
     );
     // A scripted orbit in the window: each frame re-rendered through the ray cache; the last
     // presented frame against a headless GPU render of the camera it reports.
-    let moved = dir.path().join("orbit.png");
+    let moved = fx.path("orbit.png");
     let report = view_under_xvfb(
-        &model,
-        &scene,
+        &fx.model,
+        &fx.scene,
         &["--frames", "4", "--orbit", "0.8", "--zoom", "1.01", "--screenshot", s(&moved)],
     );
     let r = &report["report"];
@@ -239,7 +282,7 @@ fn pressed_tapestry_matches_its_ground_truth() {
         width: 96,
         height: 96,
     };
-    let m = selvedge_core::checkpoint::load(&model).expect("model");
+    let m = selvedge_core::checkpoint::load(&fx.model).expect("model");
     let ctx = selvedge_display::gpu::GpuContext::new().expect("adapter");
     let renderer = selvedge_display::gpu::GpuRenderer::new(&ctx).expect("pipeline");
     let gpu = selvedge_display::gpu::GpuModel::upload(&ctx, &m).expect("upload");
@@ -252,57 +295,75 @@ fn pressed_tapestry_matches_its_ground_truth() {
     eprintln!("orbited window frame vs headless render of its camera: {p:.1} dB (unmoved frame: {p_first:.1} dB)");
     // Measured 53.0 dB (the cache repairs what the orbit moved; unmoved: 19.6 dB).
     assert!(p >= 48.0 && p > p_first + 20.0, "orbited frame {p:.1} dB, unmoved {p_first:.1} dB");
-    let (p_def, ssim_def) = eval(&scene, "deformed_test", &deformed);
-    let (p_still, _) = eval(&scene, "deformed_test", &still);
+}
+
+/// The deformed renders against the pressed ground truth, whole views and where the press
+/// shows, clearly better than the renders without the field.
+fn scores_against_ground_truth(fx: &Pressed, r: &Renders) {
+    let (deformed, still) = (&r.deformed, &r.still);
+    let (p_def, ssim_def) = eval(&fx.scene, "deformed_test", deformed);
+    let (p_still, _) = eval(&fx.scene, "deformed_test", still);
     // Measured 29.4–29.9 dB per view (the model itself: ≈ 29.6 dB on the rest test views).
     assert!(p_def >= 27.0, "deformed render {p_def:.2} dB against the pressed ground truth");
     assert!(ssim_def >= 0.85, "deformed SSIM {ssim_def:.3}");
     assert!(p_def > p_still + 0.25, "whole views: with the field {p_def:.2} dB, without {p_still:.2} dB");
     // Where the press changed the picture (measured: ≈ 23 dB with the field, ≈ 20 dB
     // without, the rest ground truth itself ≈ 19.5 dB).
-    let (m_def, n) = psnr_where_the_press_shows(&scene, &deformed, 3);
-    let (m_still, _) = psnr_where_the_press_shows(&scene, &still, 3);
+    let (m_def, n) = psnr_where_the_press_shows(&fx.scene, deformed, 3);
+    let (m_still, _) = psnr_where_the_press_shows(&fx.scene, still, 3);
     eprintln!(
         "deformed_test: {p_def:.2} dB / SSIM {ssim_def:.4} with the field, {p_still:.2} dB without; \
          where the press shows ({n} px): {m_def:.2} dB with, {m_still:.2} dB without"
     );
     assert!(n > 300, "the press must show in the ground truth ({n} pixels changed)");
     assert!(m_def >= m_still + 2.0, "where the press shows: with the field {m_def:.2} dB, without {m_still:.2} dB");
+}
 
-    // Errors name the file at fault.
-    let bare = dir.path().join("bare");
+/// Errors name the file at fault.
+fn errors_name_the_file(fx: &Pressed) {
+    let bare = fx.path("bare");
     std::fs::create_dir_all(&bare).expect("mkdir");
     let transforms = "transforms_deformed_test.json";
-    std::fs::copy(scene.join(transforms), bare.join(transforms)).expect("copy");
+    std::fs::copy(fx.scene.join(transforms), bare.join(transforms)).expect("copy");
     let e = failure(&[
         "render",
         "--model",
-        s(&model),
+        s(&fx.model),
         "--data",
         s(&bare),
         "--split",
         "deformed_test",
         "--out",
-        s(&dir.path().join("o")),
+        s(&fx.path("o")),
         "--displacement",
-        s(&field),
+        s(&fx.field),
     ]);
     assert!(e.contains("scene.toml"), "{e}");
-    let narrow = dir.path().join("narrow.csv");
+    let narrow = fx.path("narrow.csv");
     std::fs::write(&narrow, "s_m,t_m,u_s_m,u_t_m,u_n_m\n0,0,0,0,0\n0.5,0,0,0,0\n0,1.4,0,0,0\n0.5,1.4,0,0,0\n")
         .expect("write");
     let e = failure(&[
         "render",
         "--model",
-        s(&model),
+        s(&fx.model),
         "--data",
-        s(&scene),
+        s(&fx.scene),
         "--split",
         "deformed_test",
         "--out",
-        s(&dir.path().join("o")),
+        s(&fx.path("o")),
         "--displacement",
         s(&narrow),
     ]);
     assert!(e.contains("narrow.csv") && e.contains("width"), "{e}");
+}
+
+#[test]
+fn pressed_tapestry_matches_its_ground_truth() {
+    let fx = Pressed::make();
+    let deformed = cpu_deformed_render(&fx);
+    let renders = gpu_renders(&fx, deformed);
+    window_frames(&fx, &renders);
+    scores_against_ground_truth(&fx, &renders);
+    errors_name_the_file(&fx);
 }
