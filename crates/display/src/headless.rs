@@ -1,9 +1,16 @@
 //! Headless output: rendered views to PNG files (RGBA8, straight alpha, so the same file
-//! composites correctly on any background).
+//! composites correctly on any background), and whole dataset splits rendered into a
+//! folder on the CPU reference renderer or the GPU ([`render_split`]).
 
-use selvedge_core::render::RenderedView;
+use selvedge_core::dataset::CameraFrame;
+use selvedge_core::deform::{DeformedSampler, MapStats};
+use selvedge_core::model::NerfModel;
+use selvedge_core::render::{RenderOptions, RenderedView};
 use selvedge_core::rgba::{RgbaError, RgbaImage};
-use std::path::Path;
+use selvedge_types::{Clock, MonotonicClock};
+use std::path::{Path, PathBuf};
+
+use crate::gpu::{GpuContext, GpuDeformation, GpuError, GpuModel, GpuRenderer};
 
 /// Converts a rendered view to an 8-bit image (rounded, clamped; NaN becomes 0).
 pub fn to_image(view: &RenderedView) -> Result<RgbaImage, RgbaError> {
@@ -13,6 +20,99 @@ pub fn to_image(view: &RenderedView) -> Result<RgbaImage, RgbaError> {
 /// Writes a rendered view as a PNG.
 pub fn save_view(view: &RenderedView, path: &Path) -> Result<(), RgbaError> {
     to_image(view)?.save_png(path)
+}
+
+/// The GPU side of a split render: the device, the pipeline, the model on it and, for a
+/// deformed render, the deformation on it.
+pub struct GpuViews<'a> {
+    /// The device.
+    pub ctx: &'a GpuContext,
+    /// The pipeline.
+    pub renderer: &'a GpuRenderer,
+    /// The model's buffers.
+    pub model: &'a GpuModel,
+    /// The deformation's buffers (the same deformation as the sampler's).
+    pub deformation: Option<&'a GpuDeformation>,
+}
+
+/// One view written by [`render_split`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ViewWritten {
+    /// The frame's name.
+    pub name: String,
+    /// The PNG written.
+    pub path: PathBuf,
+    /// Seconds to render it.
+    pub seconds: f64,
+    /// Density samples per ray (CPU renderer; 0 on the GPU, which does not count them).
+    pub samples_per_ray: f64,
+}
+
+/// What [`render_split`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SplitRendered {
+    /// Views written.
+    pub views: usize,
+    /// Mean seconds per view, writing the PNG included.
+    pub seconds_per_view: f64,
+    /// Mean density samples per ray.
+    pub samples_per_ray: f64,
+    /// How the deformed samples were mapped, over all views (CPU renderer).
+    pub map_stats: MapStats,
+}
+
+/// Why a split could not be rendered.
+#[derive(Debug, thiserror::Error)]
+pub enum SplitError {
+    /// The GPU renderer failed.
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    /// A PNG could not be written (the path is in the message).
+    #[error("{}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: RgbaError,
+    },
+}
+
+/// Renders every frame of a split into `out/<name>.png` — on the GPU when `gpu` is given,
+/// else on the CPU, deformed by `sampler` when given — calling `on_view` after each.
+pub fn render_split(
+    model: &NerfModel,
+    frames: &[CameraFrame],
+    sampler: Option<&DeformedSampler<'_>>,
+    gpu: Option<&GpuViews<'_>>,
+    out: &Path,
+    opts: &RenderOptions,
+    mut on_view: impl FnMut(&ViewWritten),
+) -> Result<SplitRendered, SplitError> {
+    let clock = MonotonicClock::new();
+    let start = clock.now();
+    let mut done = SplitRendered::default();
+    for f in frames {
+        let t0 = clock.now();
+        let view = match (sampler, gpu) {
+            (_, Some(g)) => g.renderer.render(g.ctx, model, g.model, g.deformation, &f.camera, opts)?,
+            (Some(s), None) => {
+                let d = model.render_deformed(&f.camera, s, opts);
+                done.map_stats.merge(&d.stats);
+                d.view
+            }
+            (None, None) => model.render_view(&f.camera, opts),
+        };
+        let seconds = clock.now().seconds_since(t0);
+        let path = out.join(format!("{}.png", f.name));
+        save_view(&view, &path).map_err(|source| SplitError::Write { path: path.clone(), source })?;
+        done.views += 1;
+        done.samples_per_ray += view.samples_per_ray();
+        on_view(&ViewWritten { name: f.name.clone(), path, seconds, samples_per_ray: view.samples_per_ray() });
+    }
+    let n = done.views.max(1) as f64;
+    done.seconds_per_view = clock.now().seconds_since(start) / n;
+    done.samples_per_ray /= n;
+    Ok(done)
 }
 
 #[cfg(test)]

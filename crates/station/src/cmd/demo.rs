@@ -6,11 +6,18 @@
 use crate::output::{print_eval, print_json};
 use anyhow::{Context, Result};
 use clap::Args;
+use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
+use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::{evaluate_split, EvalReport};
+use selvedge_core::render::RenderOptions;
+use selvedge_core::train::{train_within, Budget, TrainEvent, TrainOutcome, Trainer, TrainingSetup};
+use selvedge_core::{NerfModel, TrainConfig};
+use selvedge_display::headless::render_split;
 use selvedge_physics::{builtin_materials, solve_static, LoadCase, PointLoad, Sheet, SheetMesh, DEFAULT_MESH};
 use selvedge_synth::{generate_tapestry, TapestryOptions};
 use selvedge_types::scene::{DisplacementField, SceneSpec};
+use selvedge_types::MonotonicClock;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `selvedge demo`.
@@ -95,6 +102,60 @@ fn tapestry(plan: &DemoPlan, seed: u64, out: &Path, train_views: usize, displace
     Ok(())
 }
 
+/// Trains a model on `scene` within the plan's budget and writes it to `out`, printing
+/// progress now and then.
+fn train(scene: &Path, out: &Path, plan: &DemoPlan, seed: u64) -> Result<TrainOutcome> {
+    let budget = match (plan.seconds, plan.steps) {
+        (Some(s), _) => Budget::Seconds(s),
+        (None, n) => Budget::Steps(n.unwrap_or(0)),
+    };
+    let setup = TrainingSetup::load(scene, seed, "test", 30.0)?;
+    if let Some(problem) = &setup.holdout_problem {
+        eprintln!("warning: no held-out PSNR during training: {problem}");
+    }
+    let TrainingSetup { data, model, holdout, .. } = setup;
+    let mut trainer = Trainer::new(model, &data, TrainConfig::default(), seed);
+    let clock = MonotonicClock::new();
+    let outcome = train_within(&mut trainer, budget, holdout.as_ref(), &clock, |event| match event {
+        TrainEvent::Holdout(p) => {
+            eprintln!("  {:.0} s, step {}: held-out {:.2} dB", p.seconds, p.step, p.holdout_psnr_db)
+        }
+        TrainEvent::Step { stats, .. } if stats.step % 500 == 0 => {
+            eprintln!("  step {}: loss {:.5}", stats.step, stats.loss)
+        }
+        TrainEvent::Step { .. } => {}
+    });
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    }
+    checkpoint::save(trainer.model(), out, &[("dataset".to_string(), scene.display().to_string())])?;
+    eprintln!("trained {} steps in {:.1} s; wrote {}", outcome.steps, outcome.seconds, out.display());
+    Ok(outcome)
+}
+
+/// Renders `split` of `data` into `out` on the CPU, deformed by the field at
+/// `displacement` (on the sheet of `data`'s scene.toml) when given.
+fn render(model: &NerfModel, data: &Path, split: &str, out: &Path, displacement: Option<&Path>) -> Result<()> {
+    let cams = Dataset::load_cameras_only(data, split)
+        .with_context(|| format!("loading cameras of split {split:?} of {}", data.display()))?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let deformation = match displacement {
+        Some(p) => {
+            let (_, rest) = RestSheet::from_scene_file(&data.join("scene.toml"))?;
+            Some((rest, DisplacementField::load(p)?, p.display().to_string()))
+        }
+        None => None,
+    };
+    let map = match &deformation {
+        Some((rest, field, origin)) => Some(rest.deform(field, origin)?),
+        None => None,
+    };
+    let sampler = map.as_ref().map(|m| model.deformed_sampler(m));
+    let done = render_split(model, &cams.frames, sampler.as_ref(), None, out, &RenderOptions::default(), |_| {})?;
+    eprintln!("rendered {} views to {} ({:.3} s/view)", done.views, out.display(), done.seconds_per_view);
+    Ok(())
+}
+
 /// Runs the command.
 pub fn run(a: DemoArgs) -> Result<()> {
     let plan = DemoPlan::of(&a);
@@ -113,38 +174,14 @@ pub fn run(a: DemoArgs) -> Result<()> {
         (Some(s), _) => eprintln!("[3/6] training for {s} s"),
         (None, n) => eprintln!("[3/6] training for {} steps", n.unwrap_or(0)),
     }
-    let trained = super::train::run(super::train::TrainArgs {
-        data: scene.clone(),
-        out: model.clone(),
-        seconds: plan.seconds,
-        steps: plan.steps,
-        seed: a.seed,
-        holdout: "test".into(),
-        eval_every: 30.0,
-        json: false,
-    })?;
+    let trained = train(&scene, &model, &plan, a.seed)?;
     eprintln!("[4/6] rendering the test views to {}", pred.display());
-    super::render::run(super::render::RenderArgs {
-        model: model.clone(),
-        data: scene.clone(),
-        split: "test".into(),
-        out: pred.clone(),
-        displacement: None,
-        gpu: false,
-        json: false,
-    })?;
+    let trained_model = checkpoint::load(&model)?;
+    render(&trained_model, &scene, "test", &pred, None)?;
     eprintln!("[5/6] scoring against the generator's ground truth");
     let test = score(&scene, "test", &pred)?;
     eprintln!("[6/6] rendering the pressed tapestry (--displacement) and scoring it against the pressed ground truth");
-    super::render::run(super::render::RenderArgs {
-        model,
-        data: pressed.clone(),
-        split: "deformed_test".into(),
-        out: pressed_pred.clone(),
-        displacement: Some(press),
-        gpu: false,
-        json: false,
-    })?;
+    render(&trained_model, &pressed, "deformed_test", &pressed_pred, Some(&press))?;
     let deformed = score(&pressed, "deformed_test", &pressed_pred)?;
     if a.json {
         print_json(&serde_json::json!({

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use selvedge_mock::recording::Recording;
+use selvedge_perception::filters::{ahrs_csv, AhrsFilter};
 use selvedge_perception::serial::WitmotionDecoder;
 
 use super::flags::{AlgorithmFlag, ProtocolFlag};
@@ -130,13 +131,9 @@ fn decode(a: DecodeArgs) -> Result<()> {
 fn ahrs(a: AhrsArgs) -> Result<()> {
     use selvedge_perception::filters::ahrs::{Madgwick, Mahony};
     use std::io::Write;
-    enum Filter {
-        Madgwick(Madgwick),
-        Mahony(Mahony),
-    }
     let mut filter = match a.algorithm {
-        AlgorithmFlag::Madgwick => Filter::Madgwick(Madgwick::new(a.gain.unwrap_or(0.1))),
-        AlgorithmFlag::Mahony => Filter::Mahony(Mahony::new(a.gain.unwrap_or(1.0), a.ki)),
+        AlgorithmFlag::Madgwick => AhrsFilter::Madgwick(Madgwick::new(a.gain.unwrap_or(0.1))),
+        AlgorithmFlag::Mahony => AhrsFilter::Mahony(Mahony::new(a.gain.unwrap_or(1.0), a.ki)),
     };
     if let Some(r) = a.rate {
         if !(r.is_finite() && r > 0.0) {
@@ -144,54 +141,14 @@ fn ahrs(a: AhrsArgs) -> Result<()> {
         }
     }
     let text = std::fs::read_to_string(&a.csv).with_context(|| format!("reading {}", a.csv.display()))?;
-    let mut rows: Vec<(usize, Vec<f64>)> = Vec::new();
-    for (n, line) in text.lines().enumerate().skip(1) {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let mut v = Vec::with_capacity(10);
-        for (c, x) in line.split(',').enumerate() {
-            let x: f64 = x.trim().parse().with_context(|| {
-                format!("{}:{}: column {} {:?} is not a number", a.csv.display(), n + 1, c + 1, x.trim())
-            })?;
-            v.push(x);
-        }
-        if v.len() < 7 {
-            bail!(
-                "{}:{}: {} columns; need time, gyro x y z, accel x y z [, mag x y z]",
-                a.csv.display(),
-                n + 1,
-                v.len()
-            );
-        }
-        rows.push((n + 1, v));
-    }
+    let orientations = ahrs_csv(&text, &a.csv.display().to_string(), &mut filter, a.rate)?;
     let file = std::fs::File::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut w = std::io::BufWriter::new(file);
     writeln!(w, "time_s,qw,qx,qy,qz")?;
-    for i in 0..rows.len() {
-        let v = &rows[i].1;
-        let dt = match a.rate {
-            Some(r) => 1.0 / r,
-            None if i > 0 => v[0] - rows[i - 1].1[0],
-            None => rows.get(1).map_or(0.0, |n| n.1[0] - v[0]),
-        };
-        let g = [v[1].to_radians(), v[2].to_radians(), v[3].to_radians()];
-        let acc = [v[4], v[5], v[6]];
-        let mag = (v.len() >= 10).then(|| [v[7], v[8], v[9]]);
-        let q = match &mut filter {
-            Filter::Madgwick(f) => {
-                f.update(g, acc, mag, dt);
-                f.quaternion()
-            }
-            Filter::Mahony(f) => {
-                f.update(g, acc, mag, dt);
-                f.quaternion()
-            }
-        };
-        writeln!(w, "{},{},{},{},{}", v[0], q[0], q[1], q[2], q[3])?;
+    for (t, q) in &orientations {
+        writeln!(w, "{t},{},{},{},{}", q[0], q[1], q[2], q[3])?;
     }
     w.flush()?;
-    eprintln!("{} rows to {}", rows.len(), a.out.display());
+    eprintln!("{} rows to {}", orientations.len(), a.out.display());
     Ok(())
 }

@@ -6,12 +6,12 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::{ArgGroup, Args};
-use selvedge_mock::recording::{DeviceInfo, RecordedEvent, Recording, SerialHeader};
-use selvedge_perception::device::{DeviceEvent, DeviceId, DeviceKind};
+use selvedge_mock::capture::Capture;
+use selvedge_mock::recording::DeviceInfo;
+use selvedge_perception::device::{DeviceEvent, DeviceId};
 use selvedge_perception::drivers::{
     list_hid_devices, spawn_hid, spawn_serial, DriverHandle, HidConfig, HidTarget, SerialConfig,
 };
@@ -62,47 +62,6 @@ struct Summary {
     seconds: f64,
 }
 
-/// Turns driver events into a recording: the first connect gives the header, every read
-/// an `E:` line timed from the first read.
-#[derive(Debug, Default)]
-struct Collector {
-    rec: Recording,
-    /// (name, path) of the first connect.
-    described: Option<(String, String)>,
-    first: Option<Timestamp>,
-    bytes: usize,
-    last_reason: Option<String>,
-}
-
-impl Collector {
-    fn take(&mut self, ev: DeviceEvent) {
-        match ev {
-            DeviceEvent::Connected { description, .. } => {
-                if self.described.is_some() {
-                    return;
-                }
-                match &description.kind {
-                    DeviceKind::Hid { descriptor } => {
-                        self.rec.name = Some(description.name.clone());
-                        self.rec.descriptor = Some(descriptor.clone());
-                    }
-                    DeviceKind::Serial { protocol, baud } => {
-                        self.rec.serial = Some(SerialHeader { protocol: protocol.name().to_string(), baud: *baud });
-                    }
-                }
-                self.described = Some((description.name, description.path));
-            }
-            DeviceEvent::Data { arrived, bytes, .. } => {
-                let t0 = *self.first.get_or_insert(arrived);
-                let micros = arrived.0.saturating_sub(t0.0) / 1_000;
-                self.bytes += bytes.len();
-                self.rec.events.push(RecordedEvent::from_micros(micros, bytes));
-            }
-            DeviceEvent::Disconnected { reason, .. } => self.last_reason = Some(reason),
-        }
-    }
-}
-
 /// The longest recording one call makes (a day); longer is almost surely a typo.
 const MAX_SECONDS: f64 = 86_400.0;
 
@@ -145,32 +104,18 @@ pub fn run(a: RecordArgs) -> Result<()> {
     let label = if a.hid.as_deref() == Some("auto") { "--hid auto".to_string() } else { path.clone() };
     let start = clock.now();
     let end = Timestamp(start.0.saturating_add((a.seconds * 1e9) as u64));
-    let mut c = Collector::default();
-    loop {
-        let now = clock.now();
-        if now >= end {
-            break;
-        }
-        let wait = Duration::from_nanos(end.0 - now.0).min(Duration::from_millis(100));
-        match rx.recv_timeout(wait) {
-            Ok(ev) => c.take(ev),
-            Err(crossbeam_channel::RecvTimeoutError::Timeout) => {}
-            Err(crossbeam_channel::RecvTimeoutError::Disconnected) => break,
-        }
-    }
+    let mut c = Capture::default();
+    c.collect_until(&rx, &*clock, end);
     let recorded_s = clock.now().seconds_since(start);
     let stats = driver.stop();
     // Reads that arrived in time but were still queued.
-    while let Ok(ev) = rx.try_recv() {
-        if ev.time() <= end {
-            c.take(ev);
-        }
-    }
-    let Some((name, dev_path)) = c.described.clone() else {
-        let why = c.last_reason.or(stats.last_error).unwrap_or_else(|| "no reason given".into());
+    c.drain(&rx, end);
+    let Some((name, dev_path)) = c.device().map(|(n, p)| (n.to_string(), p.to_string())) else {
+        let why = c.last_reason().map(str::to_string).or(stats.last_error).unwrap_or_else(|| "no reason given".into());
         bail!("{label}: no device connected within {} s ({why}); nothing written to {}", a.seconds, a.out.display());
     };
-    let mut rec = c.rec;
+    let bytes = c.bytes();
+    let mut rec = c.into_recording();
     if rec.descriptor.is_some() {
         // The I: line, when enumeration knows the node.
         if let Ok(list) = list_hid_devices() {
@@ -197,7 +142,7 @@ pub fn run(a: RecordArgs) -> Result<()> {
         path: dev_path,
         name,
         events: rec.events.len(),
-        bytes: c.bytes,
+        bytes,
         connects: stats.connects,
         disconnects: stats.disconnects,
         dropped_reads: stats.dropped_reads,
@@ -218,30 +163,4 @@ pub fn run(a: RecordArgs) -> Result<()> {
         );
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use selvedge_perception::device::DeviceDescription;
-
-    #[test]
-    fn hid_events_become_a_hid_recorder_file() {
-        let mut c = Collector::default();
-        let hid = |descriptor: Vec<u8>| DeviceDescription {
-            name: "Touch".into(),
-            path: "/dev/hidraw1".into(),
-            kind: DeviceKind::Hid { descriptor },
-        };
-        let d = DeviceId(0);
-        c.take(DeviceEvent::Connected { device: d, description: hid(vec![0x05, 0x0d]), at: Timestamp(5) });
-        c.take(DeviceEvent::Data { device: d, arrived: Timestamp(2_000_000_000), bytes: vec![1, 0xff] });
-        c.take(DeviceEvent::Disconnected { device: d, at: Timestamp(2_100_000_000), reason: "gone".into() });
-        // A reconnect keeps the first header; times stay relative to the first report.
-        c.take(DeviceEvent::Connected { device: d, description: hid(vec![9]), at: Timestamp(3_000_000_000) });
-        c.take(DeviceEvent::Data { device: d, arrived: Timestamp(3_500_250_000), bytes: vec![2] });
-        assert_eq!(c.rec.to_text(), "N: Touch\nR: 2 05 0d\nE: 000000.000000 2 01 ff\nE: 000001.500250 1 02\n");
-        assert_eq!((c.bytes, c.last_reason.as_deref()), (3, Some("gone")));
-        assert_eq!(c.described, Some(("Touch".into(), "/dev/hidraw1".into())));
-    }
 }

@@ -10,7 +10,7 @@ use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::deform::{check_finite, MapStats, RestSheet};
 use selvedge_core::render::RenderOptions;
-use selvedge_display::headless::save_view;
+use selvedge_display::headless::{render_split, GpuViews};
 use selvedge_types::scene::DisplacementField;
 use selvedge_types::{Clock, MonotonicClock};
 use std::path::PathBuf;
@@ -139,33 +139,19 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         None
     };
     let setup_seconds = clock.now().seconds_since(setup_start);
-    let mut spr = 0.0;
-    let mut stats = MapStats::default();
-    let loop_start = clock.now();
-    for f in &cams.frames {
-        let t0 = clock.now();
-        let view = match (&sampler, &gpu) {
-            (_, Some((ctx, renderer, uploaded, d))) => {
-                renderer.render(ctx, &model, uploaded, d.as_ref(), &f.camera, &opts)?
-            }
-            (Some(s), None) => {
-                let d = model.render_deformed(&f.camera, s, &opts);
-                stats.merge(&d.stats);
-                d.view
-            }
-            (None, None) => model.render_view(&f.camera, &opts),
-        };
-        let secs = clock.now().seconds_since(t0);
-        let path = a.out.join(format!("{}.png", f.name));
-        save_view(&view, &path)?;
-        spr += view.samples_per_ray();
-        if a.json {
-            print_json(
-                &serde_json::json!({"name": f.name, "path": path, "seconds": secs, "samples_per_ray": view.samples_per_ray()}),
-            )?;
+    let views = gpu.as_ref().map(|(ctx, renderer, model, deformation)| GpuViews {
+        ctx,
+        renderer,
+        model,
+        deformation: deformation.as_ref(),
+    });
+    let mut printed = Ok(());
+    let done = render_split(&model, &cams.frames, sampler.as_ref(), views.as_ref(), &a.out, &opts, |v| {
+        if a.json && printed.is_ok() {
+            printed = print_json(v);
         }
-    }
-    let n = cams.frames.len().max(1) as f64;
+    })?;
+    printed?;
     let deformed = match (&map, &sampler) {
         (Some((p, m)), Some(s)) => Some(DeformedSummary {
             field: (*p).clone(),
@@ -174,7 +160,7 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
             contraction: m.convergence().contraction,
             mapped_cells: s.marked_cells(),
             setup_seconds,
-            samples: stats,
+            samples: done.map_stats,
         }),
         _ => None,
     };
@@ -189,9 +175,9 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         }
     }
     let summary = RenderSummary {
-        views: cams.frames.len(),
-        seconds_per_view: clock.now().seconds_since(loop_start) / n,
-        samples_per_ray: spr / n,
+        views: done.views,
+        seconds_per_view: done.seconds_per_view,
+        samples_per_ray: done.samples_per_ray,
         renderer: gpu.as_ref().map_or("cpu".to_string(), |g| format!("gpu: {}", g.0.adapter().name)),
         deformed,
     };

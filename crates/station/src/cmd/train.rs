@@ -6,10 +6,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use selvedge_core::checkpoint;
-use selvedge_core::dataset::Dataset;
-use selvedge_core::rgba::RgbaImage;
-use selvedge_core::train::{train_within, Budget, CurvePoint, Holdout, TrainEvent, Trainer};
-use selvedge_core::{ModelConfig, NerfModel, TrainConfig};
+use selvedge_core::train::{train_within, Budget, CurvePoint, TrainEvent, Trainer, TrainingSetup};
+use selvedge_core::TrainConfig;
 use selvedge_types::MonotonicClock;
 use std::path::PathBuf;
 
@@ -78,25 +76,6 @@ pub fn peak_rss_mib() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
-/// The first view of the held-out split (camera and image) for progress PSNR: only that
-/// view is loaded, not the whole split. A dataset without the split has no progress PSNR;
-/// a split that exists but cannot be read is reported, then training goes on without it.
-fn load_holdout(dir: &std::path::Path, split: &str) -> Option<(selvedge_types::camera::Camera, RgbaImage)> {
-    // split_json_path fails exactly when the split's file does not exist.
-    selvedge_core::dataset::split_json_path(dir, split).ok()?;
-    let loaded = Dataset::load_cameras_only(dir, split)
-        .map_err(|e| e.to_string())
-        .and_then(|c| c.frames.into_iter().next().ok_or_else(|| format!("split {split:?} has no frames")))
-        .and_then(|f| RgbaImage::load_png(&f.image_path).map(|img| (f.camera, img)).map_err(|e| e.to_string()));
-    match loaded {
-        Ok(v) => Some(v),
-        Err(e) => {
-            eprintln!("warning: no held-out PSNR during training: {e}");
-            None
-        }
-    }
-}
-
 /// Runs the command.
 pub fn run(a: TrainArgs) -> Result<TrainSummary> {
     let budget = match (a.seconds, a.steps) {
@@ -106,19 +85,11 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
         (None, None) => bail!("give a budget: --seconds S or --steps N"),
     };
     let clock = MonotonicClock::new();
-    let data = Dataset::load(&a.data, "train")
-        .with_context(|| format!("loading the training split of {}", a.data.display()))?;
-    if data.frames.is_empty() {
-        bail!("{}: the training split has no frames", data.json_path.display());
+    let setup = TrainingSetup::load(&a.data, a.seed, &a.holdout, a.eval_every)?;
+    if let Some(problem) = &setup.holdout_problem {
+        eprintln!("warning: no held-out PSNR during training: {problem}");
     }
-    let aabb = data.aabb.with_context(|| {
-        format!("{}: could not determine the scene box (add \"aabb\" or \"aabb_scale\")", data.json_path.display())
-    })?;
-    let holdout =
-        load_holdout(&a.data, &a.holdout).map(|(camera, truth)| Holdout { camera, truth, every_s: a.eval_every });
-    let cameras: Vec<_> = data.frames.iter().map(|f| f.camera).collect();
-    let config = ModelConfig::for_scene(&aabb, &cameras);
-    let model = NerfModel::new(config, aabb, a.seed);
+    let TrainingSetup { data, model, holdout, .. } = setup;
     let parameters = model.field.parameter_count();
     let mut trainer = Trainer::new(model, &data, TrainConfig::default(), a.seed);
     let bar = if a.json {
