@@ -112,6 +112,14 @@ impl Pressed {
     fn path(&self, name: &str) -> PathBuf {
         self.dir.path().join(name)
     }
+
+    /// `selvedge render` of the deformed_test split into `out` with `extra` flags; the
+    /// JSON summary line.
+    fn render(&self, out: &Path, extra: &[&str]) -> serde_json::Value {
+        let split = ["render", "--model", s(&self.model), "--data", s(&self.scene), "--split", "deformed_test"];
+        let stdout = selvedge(&[&split[..], &["--out", s(out), "--json"], extra].concat());
+        serde_json::from_str(stdout.lines().last().expect("summary")).expect("JSON")
+    }
 }
 
 /// Renders of the deformed_test split: CPU with and without the field, GPU without and
@@ -126,21 +134,7 @@ struct Renders {
 /// The CPU render with the field: every point resolved, to the solve's tolerance.
 fn cpu_deformed_render(fx: &Pressed) -> PathBuf {
     let deformed = fx.path("deformed");
-    let out = selvedge(&[
-        "render",
-        "--model",
-        s(&fx.model),
-        "--data",
-        s(&fx.scene),
-        "--split",
-        "deformed_test",
-        "--out",
-        s(&deformed),
-        "--displacement",
-        s(&fx.field),
-        "--json",
-    ]);
-    let summary: serde_json::Value = serde_json::from_str(out.lines().last().expect("summary")).expect("JSON");
+    let summary = fx.render(&deformed, &["--displacement", s(&fx.field)]);
     let d = &summary["deformed"];
     assert_eq!(d["contraction"], true, "{summary}");
     assert_eq!(d["samples"]["unresolved"], 0, "{summary}");
@@ -170,33 +164,10 @@ fn assert_gpu_matches_cpu(cpu: &Path, gpu: &Path, what: &str) {
 /// The still and pressed views on the GPU (lavapipe in CI) against the CPU's.
 fn gpu_renders(fx: &Pressed, deformed: PathBuf) -> Renders {
     let still = fx.path("still");
-    selvedge(&[
-        "render",
-        "--model",
-        s(&fx.model),
-        "--data",
-        s(&fx.scene),
-        "--split",
-        "deformed_test",
-        "--out",
-        s(&still),
-    ]);
+    fx.render(&still, &[]);
     // The same views on the GPU (lavapipe in CI): within 45 dB of the CPU reference.
     let on_gpu = fx.path("gpu");
-    let out = selvedge(&[
-        "render",
-        "--model",
-        s(&fx.model),
-        "--data",
-        s(&fx.scene),
-        "--split",
-        "deformed_test",
-        "--out",
-        s(&on_gpu),
-        "--gpu",
-        "--json",
-    ]);
-    let summary: serde_json::Value = serde_json::from_str(out.lines().last().expect("summary")).expect("JSON");
+    let summary = fx.render(&on_gpu, &["--gpu"]);
     let renderer = summary["renderer"].as_str().unwrap_or("");
     assert!(
         renderer.starts_with("gpu:"),
@@ -206,22 +177,7 @@ fn gpu_renders(fx: &Pressed, deformed: PathBuf) -> Renders {
     assert_gpu_matches_cpu(&still, &on_gpu, "still");
     // The pressed views on the GPU against the CPU's deformed renders.
     let deformed_gpu = fx.path("deformed_gpu");
-    let out = selvedge(&[
-        "render",
-        "--model",
-        s(&fx.model),
-        "--data",
-        s(&fx.scene),
-        "--split",
-        "deformed_test",
-        "--out",
-        s(&deformed_gpu),
-        "--displacement",
-        s(&fx.field),
-        "--gpu",
-        "--json",
-    ]);
-    let summary: serde_json::Value = serde_json::from_str(out.lines().last().expect("summary")).expect("JSON");
+    let summary = fx.render(&deformed_gpu, &["--displacement", s(&fx.field), "--gpu"]);
     assert!(summary["renderer"].as_str().unwrap_or("").starts_with("gpu:"), "{summary}");
     assert_gpu_matches_cpu(&deformed, &deformed_gpu, "pressed");
     Renders { deformed, still, on_gpu, deformed_gpu }
