@@ -1,6 +1,7 @@
 //! Shading and supersampled rendering of the sheet: view-independent Lambertian
 //! lighting, stratified jittered supersampling, straight-alpha RGBA8 output.
 
+use glam::DVec3;
 use image::RgbaImage;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
@@ -14,7 +15,7 @@ use crate::texture::TapestryTexture;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Lighting {
     /// Unit world direction towards the light.
-    pub direction: [f64; 3],
+    pub direction: DVec3,
     /// Ambient irradiance (fraction of full white).
     pub ambient: f64,
     /// Directional irradiance at normal incidence.
@@ -24,16 +25,15 @@ pub struct Lighting {
 impl Default for Lighting {
     /// Light from the upper left, in front of the sheet (world +z side).
     fn default() -> Self {
-        let d = [-0.55f64, 0.45, 0.70];
-        let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        Lighting { direction: [d[0] / l, d[1] / l, d[2] / l], ambient: 0.30, diffuse: 0.75 }
+        let d = DVec3::new(-0.55, 0.45, 0.70);
+        Lighting { direction: d / d.length(), ambient: 0.30, diffuse: 0.75 }
     }
 }
 
 impl Lighting {
     /// Irradiance on a surface with unit normal `n` (facing the viewer's side).
-    pub fn irradiance(&self, n: [f64; 3]) -> f64 {
-        let c = n[0] * self.direction[0] + n[1] * self.direction[1] + n[2] * self.direction[2];
+    pub fn irradiance(&self, n: DVec3) -> f64 {
+        let c = n.dot(self.direction);
         self.ambient + self.diffuse * c.max(0.0)
     }
 }
@@ -60,7 +60,7 @@ impl Renderer {
         let (albedo, n) = if hit.front {
             (self.texture.albedo(hit.s, hit.t), hit.normal)
         } else {
-            (self.texture.back_albedo(hit.s, hit.t), [-hit.normal[0], -hit.normal[1], -hit.normal[2]])
+            (self.texture.back_albedo(hit.s, hit.t), -hit.normal)
         };
         let e = self.lighting.irradiance(n) as f32;
         albedo.map(|c| srgb_to_linear(c) * e)
@@ -184,8 +184,8 @@ mod tests {
     #[test]
     fn default_light_is_unit_and_in_front() {
         let l = Lighting::default();
-        let n = l.direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let n = l.direction.length();
         assert!((n - 1.0).abs() < 1e-12 && l.direction[2] > 0.0);
-        assert!(l.irradiance([0.0, 0.0, 1.0]) < 1.0 && l.irradiance([0.0, 0.0, -1.0]) == l.ambient);
+        assert!(l.irradiance(DVec3::Z) < 1.0 && l.irradiance(DVec3::NEG_Z) == l.ambient);
     }
 }

@@ -9,6 +9,7 @@
 //! from the barycentric coordinates (exact, since (s, t) is linear over each triangle);
 //! its shading normal is the smooth surface's analytic normal at those coordinates.
 
+use glam::DVec3;
 use rayon::prelude::*;
 use selvedge_types::camera::{Aabb, Ray};
 use selvedge_types::scene::{DisplacementField, FieldSample, SheetSpec};
@@ -51,14 +52,14 @@ pub struct Hit {
     /// Distance along the (unit) ray direction.
     pub distance: f64,
     /// World position of the hit (on the tessellated surface).
-    pub position: [f64; 3],
+    pub position: DVec3,
     /// Material coordinate s of the hit.
     pub s: f64,
     /// Material coordinate t of the hit.
     pub t: f64,
     /// Unit normal of the smooth surface at (s, t), on the front side (∂X/∂s × ∂X/∂t,
     /// which is +n for the flat sheet).
-    pub normal: [f64; 3],
+    pub normal: DVec3,
     /// Whether the ray arrived from the front (+n) side.
     pub front: bool,
 }
@@ -67,11 +68,11 @@ pub struct Hit {
 #[derive(Debug, Clone)]
 pub struct SheetSurface {
     sheet: SheetSpec,
-    n: [f64; 3],
+    n: DVec3,
     rest: RestShape,
     displacement: Option<DisplacementField>,
     cells: [usize; 2],
-    verts: Vec<[f64; 3]>,
+    verts: Vec<DVec3>,
     tree: QuadTree,
 }
 
@@ -98,7 +99,7 @@ impl SheetSurface {
         }
         let mut surface = SheetSurface {
             sheet: sheet.clone(),
-            n: sheet.normal(),
+            n: DVec3::from_array(sheet.normal()),
             rest,
             displacement,
             cells: [cells_s, cells_t],
@@ -106,7 +107,7 @@ impl SheetSurface {
             tree: QuadTree::default(),
         };
         let row = cells_s + 1;
-        let mut verts = vec![[0.0; 3]; row * (cells_t + 1)];
+        let mut verts = vec![DVec3::ZERO; row * (cells_t + 1)];
         verts.par_chunks_mut(row).enumerate().for_each(|(j, out)| {
             let t = surface.node_t(j);
             for (i, v) in out.iter_mut().enumerate() {
@@ -176,17 +177,23 @@ impl SheetSurface {
     }
 
     /// World position of material point (s, t) on the smooth surface.
-    pub fn position(&self, s: f64, t: f64) -> [f64; 3] {
-        self.sheet.world_point(s, t, self.offset(s, t).value)
+    pub fn position(&self, s: f64, t: f64) -> DVec3 {
+        DVec3::from_array(self.sheet.world_point(s, t, self.offset(s, t).value))
     }
 
     /// Unit front-side normal ∂X/∂s × ∂X/∂t of the smooth surface at (s, t).
-    pub fn normal(&self, s: f64, t: f64) -> [f64; 3] {
+    pub fn normal(&self, s: f64, t: f64) -> DVec3 {
         let u = self.offset(s, t);
-        let (sa, ta, n) = (self.sheet.s_axis, self.sheet.t_axis, self.n);
-        let xs: [f64; 3] = std::array::from_fn(|k| (1.0 + u.d_ds[0]) * sa[k] + u.d_ds[1] * ta[k] + u.d_ds[2] * n[k]);
-        let xt: [f64; 3] = std::array::from_fn(|k| u.d_dt[0] * sa[k] + (1.0 + u.d_dt[1]) * ta[k] + u.d_dt[2] * n[k]);
-        normalize(cross(xs, xt))
+        let (sa, ta, n) = (DVec3::from_array(self.sheet.s_axis), DVec3::from_array(self.sheet.t_axis), self.n);
+        let xs = sa * (1.0 + u.d_ds[0]) + ta * u.d_ds[1] + n * u.d_ds[2];
+        let xt = sa * u.d_dt[0] + ta * (1.0 + u.d_dt[1]) + n * u.d_dt[2];
+        let c = xs.cross(xt);
+        let l = c.length();
+        if l > 0.0 {
+            c / l
+        } else {
+            c
+        }
     }
 
     /// A box containing the tessellated surface.
@@ -209,12 +216,12 @@ impl SheetSurface {
                     let (s0, s1) = (self.node_s(i), self.node_s(i + 1));
                     let [v00, v10, v01, v11] = self.quad(i, j);
                     let probes = [
-                        ((2.0 * s1 + s0) / 3.0, (2.0 * t0 + t1) / 3.0, avg3(v00, v10, v11)),
-                        ((2.0 * s0 + s1) / 3.0, (2.0 * t1 + t0) / 3.0, avg3(v00, v11, v01)),
-                        (0.5 * (s0 + s1), 0.5 * (t0 + t1), lerp(v00, v11, 0.5)),
+                        ((2.0 * s1 + s0) / 3.0, (2.0 * t0 + t1) / 3.0, (v00 + v10 + v11) / 3.0),
+                        ((2.0 * s0 + s1) / 3.0, (2.0 * t1 + t0) / 3.0, (v00 + v11 + v01) / 3.0),
+                        (0.5 * (s0 + s1), 0.5 * (t0 + t1), v00 + (v11 - v00) * 0.5),
                     ];
                     for (s, t, m) in probes {
-                        worst = worst.max(length(sub(self.position(s, t), m)));
+                        worst = worst.max((self.position(s, t) - m).length());
                     }
                 }
                 worst
@@ -223,7 +230,7 @@ impl SheetSurface {
     }
 
     #[inline]
-    fn quad(&self, i: usize, j: usize) -> [[f64; 3]; 4] {
+    fn quad(&self, i: usize, j: usize) -> [DVec3; 4] {
         let row = self.cells[0] + 1;
         let k = j * row + i;
         [self.verts[k], self.verts[k + 1], self.verts[k + row], self.verts[k + row + 1]]
@@ -231,8 +238,7 @@ impl SheetSurface {
 
     /// The nearest intersection of `ray` with the sheet (either side), if any.
     pub fn trace(&self, ray: &Ray) -> Option<Hit> {
-        let o = [ray.origin.x as f64, ray.origin.y as f64, ray.origin.z as f64];
-        let d = [ray.dir.x as f64, ray.dir.y as f64, ray.dir.z as f64];
+        let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
         let inv = [1.0 / ray.dir.x, 1.0 / ray.dir.y, 1.0 / ray.dir.z];
         let org = [ray.origin.x, ray.origin.y, ray.origin.z];
         let tree = &self.tree;
@@ -296,14 +302,7 @@ impl SheetSurface {
         let (fs, ft) = if tri_b { (u, u + v) } else { (u + v, v) };
         let s = (s0 + fs.min(1.0) * (s1 - s0)).clamp(s0, s1);
         let tt = (t0 + ft.min(1.0) * (t1 - t0)).clamp(t0, t1);
-        Some(Hit {
-            distance: t,
-            position: [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]],
-            s,
-            t: tt,
-            normal: self.normal(s, tt),
-            front,
-        })
+        Some(Hit { distance: t, position: o + d * t, s, t: tt, normal: self.normal(s, tt), front })
     }
 }
 
@@ -323,7 +322,7 @@ struct Level {
 }
 
 impl QuadTree {
-    fn build(verts: &[[f64; 3]], cells_s: usize, cells_t: usize) -> Self {
+    fn build(verts: &[DVec3], cells_s: usize, cells_t: usize) -> Self {
         let row = cells_s + 1;
         let (nx, ny) = (cells_s.div_ceil(LEAF), cells_t.div_ceil(LEAF));
         let mut leaves = vec![[0.0f32; 6]; nx * ny];
@@ -402,32 +401,32 @@ fn box_entry(b: &[f32; 6], o: [f32; 3], inv: [f32; 3], limit: f32) -> Option<f32
 /// the winding's normal (v1 − v0) × (v2 − v0) faces, for hits nearer than `t_max`.
 #[inline(always)]
 fn intersect_triangle(
-    o: [f64; 3],
-    d: [f64; 3],
-    v0: [f64; 3],
-    v1: [f64; 3],
-    v2: [f64; 3],
+    o: DVec3,
+    d: DVec3,
+    v0: DVec3,
+    v1: DVec3,
+    v2: DVec3,
     t_max: f64,
 ) -> Option<(f64, f64, f64, bool)> {
-    let e1 = sub(v1, v0);
-    let e2 = sub(v2, v0);
-    let p = cross(d, e2);
-    let det = dot(e1, p);
+    let e1 = v1 - v0;
+    let e2 = v2 - v0;
+    let p = d.cross(e2);
+    let det = e1.dot(p);
     if det == 0.0 || !det.is_finite() {
         return None;
     }
     let inv = 1.0 / det;
-    let tv = sub(o, v0);
-    let u = dot(tv, p) * inv;
+    let tv = o - v0;
+    let u = tv.dot(p) * inv;
     if !(-BARY_EPS..=1.0 + BARY_EPS).contains(&u) {
         return None;
     }
-    let q = cross(tv, e1);
-    let v = dot(d, q) * inv;
+    let q = tv.cross(e1);
+    let v = d.dot(q) * inv;
     if v < -BARY_EPS || u + v > 1.0 + BARY_EPS {
         return None;
     }
-    let t = dot(e2, q) * inv;
+    let t = e2.dot(q) * inv;
     // det > 0 ⇔ d · (e1 × e2) < 0: the ray travels against the winding normal.
     (t > 0.0 && t < t_max).then_some((t, u, v, det > 0.0))
 }
@@ -438,42 +437,6 @@ fn grid_coord(i: usize, cells: usize, extent: f64) -> f64 {
     } else {
         extent * i as f64 / cells as f64
     }
-}
-
-#[inline(always)]
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-#[inline(always)]
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-#[inline(always)]
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-
-fn length(a: [f64; 3]) -> f64 {
-    dot(a, a).sqrt()
-}
-
-fn normalize(a: [f64; 3]) -> [f64; 3] {
-    let l = length(a);
-    if l > 0.0 {
-        [a[0] / l, a[1] / l, a[2] / l]
-    } else {
-        a
-    }
-}
-
-fn avg3(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> [f64; 3] {
-    std::array::from_fn(|k| (a[k] + b[k] + c[k]) / 3.0)
-}
-
-fn lerp(a: [f64; 3], b: [f64; 3], f: f64) -> [f64; 3] {
-    std::array::from_fn(|k| a[k] + f * (b[k] - a[k]))
 }
 
 #[cfg(test)]
@@ -496,7 +459,7 @@ mod tests {
         assert!((h.distance - 2.0).abs() < 1e-9);
         assert!((h.s - 0.6).abs() < 1e-6 && (h.t - 0.4).abs() < 1e-6, "{h:?}");
         assert!(h.front);
-        assert_eq!(h.normal, [0.0, 0.0, 1.0]);
+        assert_eq!(h.normal, DVec3::Z);
         assert!(surf.trace(&down(0.6, 0.0)).is_none());
         assert!(surf.trace(&Ray { origin: Vec3::new(0.0, 0.0, 2.0), dir: Vec3::Z }).is_none());
         let back = surf.trace(&Ray { origin: Vec3::new(0.2, 0.1, -1.0), dir: Vec3::Z });
@@ -526,7 +489,7 @@ mod tests {
             // Either this point or a nearer fold; the smooth point at the hit's (s, t) lies
             // within the mesh tolerance of the hit position.
             let q = surf.position(h.s, h.t);
-            assert!(length(sub(q, h.position)) < 1e-4 + 1e-6, "{k}: {h:?}");
+            assert!((q - h.position).length() < 1e-4 + 1e-6, "{k}: {h:?}");
             if (h.s - s).abs() < 1e-3 {
                 assert!((h.t - t).abs() < 1e-3);
             }
