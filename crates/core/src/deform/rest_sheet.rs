@@ -37,6 +37,9 @@ pub enum DeformError {
         value: f64,
     },
     /// The sheet geometry is unusable.
+    /// A deformed render needs the dataset's scene.toml and it is not there.
+    #[error("{}: not found; a displacement field needs the scene description (sheet geometry) beside the dataset", .0.display())]
+    MissingScene(std::path::PathBuf),
     #[error("sheet.{key} {message}")]
     Sheet {
         /// Key below `[sheet]`.
@@ -219,6 +222,22 @@ impl RestSheet {
         };
         let rest = RestSheet::new(&scene.sheet, rest)?;
         Ok((scene, rest))
+    }
+
+    /// The rest sheet of dataset folder `data` (its scene.toml and the rest offset that
+    /// names) and the displacement field at `field_path`, checked to span the sheet and be
+    /// finite; errors name the file at fault.
+    pub fn with_field(data: &Path, field_path: &Path) -> Result<(RestSheet, DisplacementField), DeformError> {
+        let scene_path = data.join("scene.toml");
+        if !scene_path.is_file() {
+            return Err(DeformError::MissingScene(scene_path));
+        }
+        let (scene, rest) = RestSheet::from_scene_file(&scene_path)?;
+        let field = DisplacementField::load(field_path)?;
+        let origin = field_path.display().to_string();
+        field.check_extent(scene.sheet.width_m, scene.sheet.height_m, &origin)?;
+        check_finite(&field, &origin)?;
+        Ok((rest, field))
     }
 
     /// The sheet geometry.

@@ -140,14 +140,11 @@ fn render(model: &NerfModel, data: &Path, split: &str, out: &Path, displacement:
         .with_context(|| format!("loading cameras of split {split:?} of {}", data.display()))?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let deformation = match displacement {
-        Some(p) => {
-            let (_, rest) = RestSheet::from_scene_file(&data.join("scene.toml"))?;
-            Some((rest, DisplacementField::load(p)?, p.display().to_string()))
-        }
+        Some(p) => Some((RestSheet::with_field(data, p)?, p.display().to_string())),
         None => None,
     };
     let map = match &deformation {
-        Some((rest, field, origin)) => Some(rest.deform(field, origin)?),
+        Some(((rest, field), origin)) => Some(rest.deform(field, origin)?),
         None => None,
     };
     let sampler = map.as_ref().map(|m| model.deformed_sampler(m));

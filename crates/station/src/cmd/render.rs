@@ -4,14 +4,13 @@
 //! offset it names) says where the sheet is.
 
 use crate::output::print_json;
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Args;
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
-use selvedge_core::deform::{check_finite, MapStats, RestSheet};
+use selvedge_core::deform::{MapStats, RestSheet};
 use selvedge_core::render::RenderOptions;
 use selvedge_display::headless::{render_split, GpuViews};
-use selvedge_types::scene::DisplacementField;
 use selvedge_types::{Clock, MonotonicClock};
 use std::path::PathBuf;
 
@@ -78,34 +77,11 @@ pub struct RenderSummary {
     pub deformed: Option<DeformedSummary>,
 }
 
-/// Reads DATA/scene.toml with its rest offset and the displacement field; errors name the
-/// file at fault.
-pub(crate) fn load_deformation(
-    data: &std::path::Path,
-    field_path: &std::path::Path,
-) -> Result<(RestSheet, DisplacementField)> {
-    let scene_path = data.join("scene.toml");
-    if !scene_path.is_file() {
-        bail!(
-            "{}: not found; --displacement needs the scene description (sheet geometry) beside the dataset",
-            scene_path.display()
-        );
-    }
-    let (scene, rest) = RestSheet::from_scene_file(&scene_path)?;
-    let field = DisplacementField::load(field_path)?;
-    let origin = field_path.display().to_string();
-    field.check_extent(scene.sheet.width_m, scene.sheet.height_m, &origin).with_context(|| {
-        format!("{origin} does not fit the sheet of {} (the field must span the sheet)", scene_path.display())
-    })?;
-    check_finite(&field, &origin)?;
-    Ok((rest, field))
-}
-
 /// Runs the command.
 pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     let model = checkpoint::load(&a.model)?;
     let deformation = match &a.displacement {
-        Some(p) => Some((p.clone(), load_deformation(&a.data, p)?)),
+        Some(p) => Some((p.clone(), RestSheet::with_field(&a.data, p)?)),
         None => None,
     };
     let cams = Dataset::load_cameras_only(&a.data, &a.split)

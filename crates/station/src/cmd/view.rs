@@ -94,7 +94,7 @@ pub fn run(a: ViewArgs) -> Result<()> {
         motion: Motion { orbit_deg: a.orbit, zoom: a.zoom },
     };
     let deformation = match &a.displacement {
-        Some(p) => Some((p.display().to_string(), super::render::load_deformation(&a.data, p)?)),
+        Some(p) => Some((p.display().to_string(), selvedge_core::deform::RestSheet::with_field(&a.data, p)?)),
         None => None,
     };
     let map = match &deformation {
