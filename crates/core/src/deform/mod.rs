@@ -12,6 +12,7 @@
 //!   the in-plane solve is a contraction.
 //! - [`polar`]: a robust 3×3 polar decomposition (R orthonormal with det +1 for every
 //!   finite F, singular and inverted ones included).
+//! - [`pick`]: which material point a screen ray touches (a station's fingertip).
 //! - [`sampler`]: world-space ray marching with the canonical occupancy grid, exact under
 //!   deformation (cells that may meet either band are mapped sample by sample).
 //!
@@ -21,11 +22,13 @@
 //! band's thickness along n̂ is preserved by the map, so an opaque sheet stays opaque.
 
 pub mod canonical_map;
+pub mod pick;
 pub mod polar;
 pub mod rest_sheet;
 pub mod sampler;
 
 pub use canonical_map::{FabricPoint, SampleMap, SheetDeformation, RESIDUAL_TOLERANCE};
+pub use pick::SheetHit;
 pub use polar::{polar_decomposition, Polar};
 pub use rest_sheet::{check_finite, DeformError, InPlaneConvergence, RestSheet, SlopeBounds};
 pub use sampler::{canonical_dir, DeformedSampler, MapStats};
