@@ -7,8 +7,9 @@ use selvedge_types::{DeformationState, MaterialRegion, SheetChange, Timestamp};
 
 use crate::dynamics::ModalDynamics;
 use crate::loads::LoadCase;
+use crate::mesh::DOFS_PER_NODE;
 use crate::modes::ModalBasis;
-use crate::solver::SheetSolver;
+use crate::solver::{SheetDisplacement, SheetSolver};
 use crate::wind::{add_wind_forces, Wind};
 use crate::PhysicsError;
 
@@ -75,6 +76,9 @@ pub struct Simulation {
     constant: Vec<f64>,
     wind: Option<(Wind, Vec<[f64; 3]>)>,
     forces: Vec<f64>,
+    /// Node values (u_s, u_t, u_n) of the quasi-static part of the held load's response
+    /// that the kept modes miss ([`Simulation::hold_load`]); empty when none is held.
+    quasi_static: [Vec<f64>; 3],
     steps: u64,
     field: DisplacementField,
     published: Option<DisplacementField>,
@@ -105,6 +109,7 @@ impl Simulation {
             constant: vec![0.0; n],
             wind: None,
             forces: vec![0.0; n],
+            quasi_static: [Vec::new(), Vec::new(), Vec::new()],
             steps: 0,
             field,
             published: None,
@@ -112,9 +117,47 @@ impl Simulation {
         })
     }
 
-    /// Holds `load` on the sheet from now on (replacing the previous constant load).
+    /// Holds `load` on the sheet from now on (replacing the previous constant load), felt
+    /// by the kept modes only.
     pub fn set_constant_load(&mut self, load: &LoadCase) {
         self.basis.modal_forces(load, &mut self.constant);
+        self.quasi_static.iter_mut().for_each(Vec::clear);
+    }
+
+    /// Holds `load` from now on, with `full` its static solution on this simulation's
+    /// mesh (`SheetSolver::solve` of the solver the simulation was made from). The modes
+    /// feel its modal forces; what they miss follows the load at once: the transverse
+    /// mode-acceleration correction ([`crate::static_correction`]) and the in-plane
+    /// response, whose membrane modes ring far above any frame rate. The settled dent
+    /// under a press is then the static one, not ~25 % short of it. Call it when the load
+    /// changes (a contact lands, moves or lifts), not every step: it costs a sum over the
+    /// modes per node.
+    pub fn hold_load(&mut self, load: &LoadCase, full: &SheetDisplacement) -> Result<(), PhysicsError> {
+        if full.mesh() != self.basis.mesh() {
+            return Err(PhysicsError::Unsupported(
+                "hold_load: the static solution is on another mesh than the modal basis".into(),
+            ));
+        }
+        self.basis.modal_forces(load, &mut self.constant);
+        let omega = self.basis.angular_frequencies();
+        let kk = self.basis.len();
+        let vals = self.basis.node_values();
+        let nodes = self.basis.mesh().node_count();
+        let mut qs: [Vec<f64>; 3] =
+            std::array::from_fn(|c| full.component(c).iter().step_by(DOFS_PER_NODE).copied().collect());
+        for (node, un) in qs[2].iter_mut().enumerate().take(nodes) {
+            let row = &vals[node * kk..(node + 1) * kk];
+            for k in 0..kk {
+                if omega[k] > 0.0 {
+                    *un -= self.constant[k] / (omega[k] * omega[k]) * row[k];
+                }
+            }
+        }
+        if qs.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(PhysicsError::Numerical("hold_load: the quasi-static response is not finite".into()));
+        }
+        self.quasi_static = qs;
+        Ok(())
     }
 
     /// Blows `wind` on the sheet from now on (`None`: still air).
@@ -152,15 +195,33 @@ impl Simulation {
 
     /// The displacement now (on the modal mesh's nodes), without publishing it.
     pub fn displacement(&mut self) -> Result<&DisplacementField, PhysicsError> {
-        self.dynamics.displacement_into(&self.basis, &mut self.field)?;
+        self.read_out()?;
         Ok(&self.field)
+    }
+
+    /// The modal displacement plus the held quasi-static part, into `self.field`.
+    fn read_out(&mut self) -> Result<(), PhysicsError> {
+        self.dynamics.displacement_into(&self.basis, &mut self.field)?;
+        if self.quasi_static[2].is_empty() {
+            return Ok(());
+        }
+        let ni = self.field.nx();
+        for j in 0..self.field.ny() {
+            for i in 0..ni {
+                let node = self.basis.mesh().node(i, j);
+                let un = self.field.u_n()[i + j * ni];
+                let [a, b, c] = [&self.quasi_static[0], &self.quasi_static[1], &self.quasi_static[2]];
+                self.field.set_node(i, j, [a[node], b[node], un + c[node]]);
+            }
+        }
+        Ok(())
     }
 
     /// The state now, stamped with the simulated time, and with the region whose
     /// displacement moved by more than the dirty threshold since the last state this
     /// returned (the whole sheet the first time).
     pub fn state(&mut self) -> Result<DeformationState, PhysicsError> {
-        self.dynamics.displacement_into(&self.basis, &mut self.field)?;
+        self.read_out()?;
         let dirty = match &self.published {
             None => SheetChange::Everywhere,
             Some(old) => changed_region(old, &self.field, self.epsilon),
@@ -237,6 +298,44 @@ mod tests {
             SheetChange::Within(r) => assert!(r.contains(0.5 * size[0], 0.5 * size[1]), "{r:?}"),
             other => panic!("expected a dirty region, got {other:?}"),
         }
+    }
+
+    #[test]
+    fn a_held_load_settles_on_the_static_solution_and_in_plane_follows_at_once() {
+        // Heavily damped, so 20 s of steps settle every kept mode.
+        let solver = hanging([0.6, 0.8], material(1e8, 0.3, 0.06, 2e-4, Some(1e-5), 0.9), 10);
+        let mut sim = Simulation::new(&solver, &SimulationConfig { modes: 12, ..Default::default() })
+            .unwrap_or_else(|e| panic!("{e}"));
+        let at = [0.3, 0.4];
+        let load =
+            LoadCase { points: vec![PointLoad { at, force: [0.3, 0.0, -1.0], radius: 0.03 }], ..Default::default() };
+        let full = solver.solve(&load).unwrap_or_else(|e| panic!("{e}"));
+        sim.hold_load(&load, &full).unwrap_or_else(|e| panic!("{e}"));
+        // At once: the in-plane part is the static one, the transverse part only what the
+        // modes miss (the modes start at rest).
+        let nodes = solver.mesh().nodes();
+        let want = full.to_field(nodes).unwrap_or_else(|e| panic!("{e}"));
+        let now = sim.displacement().unwrap_or_else(|e| panic!("{e}")).clone();
+        let diff = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        let peak_s = want.u_s().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(peak_s > 0.0);
+        assert!(diff(now.u_s(), want.u_s()) <= 1e-9 * peak_s, "in-plane is not the static response");
+        let peak_n = want.u_n().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(diff(now.u_n(), want.u_n()) > 0.1 * peak_n, "the modes should not have responded yet");
+        for _ in 0..20_000 {
+            sim.step();
+        }
+        let settled = sim.displacement().unwrap_or_else(|e| panic!("{e}")).clone();
+        let err = diff(settled.u_n(), want.u_n());
+        assert!(err <= 1e-6 * peak_n, "settled dent off the static one by {err:e} m of {peak_n:e} m");
+        // Another mesh's solution is refused; a modal-only load clears the correction.
+        let other = hanging([0.6, 0.8], material(1e8, 0.3, 0.06, 2e-4, Some(1e-5), 0.9), 8);
+        assert!(sim.hold_load(&load, &other.solve(&load).unwrap_or_else(|e| panic!("{e}"))).is_err());
+        sim.set_constant_load(&LoadCase::default());
+        assert_eq!(
+            sim.displacement().unwrap_or_else(|e| panic!("{e}")).u_s().iter().fold(0.0f64, |m, v| m.max(v.abs())),
+            0.0
+        );
     }
 
     #[test]
