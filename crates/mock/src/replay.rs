@@ -125,6 +125,27 @@ impl ReplaySource {
     }
 }
 
+/// The recordings `files` as sources, device ids 0, 1, … in order; `descriptor` is a
+/// hid-recorder file whose `R:` line stands in for HID recordings without one.
+pub fn read_sources(files: &[impl AsRef<Path>], descriptor: Option<&Path>) -> Result<Vec<ReplaySource>, ReplayError> {
+    let descriptor = match descriptor {
+        Some(p) => Some(
+            Recording::read(p)?
+                .descriptor
+                .ok_or_else(|| ReplayError::NoDescriptor { origin: format!("{} (--descriptor)", p.display()) })?,
+        ),
+        None => None,
+    };
+    files
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let id = u16::try_from(i).unwrap_or(u16::MAX);
+            ReplaySource::read(f.as_ref(), DeviceId(id), descriptor.as_deref())
+        })
+        .collect()
+}
+
 /// Several sources, merged in time order.
 #[derive(Debug, Clone)]
 pub struct Replay {
