@@ -136,3 +136,58 @@ mod tests {
         assert_eq!(img.data, vec![255, 128, 0, 255, 51, 102, 0, 128]);
     }
 }
+
+/// Why an animation could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum AnimationError {
+    /// Nothing to animate.
+    #[error("{0}: no frames to write")]
+    Empty(PathBuf),
+    /// The file could not be written.
+    #[error("{path}: {message}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+}
+
+/// Writes `frames` as one animated PNG (APNG, played in a loop at `fps`): frames smaller
+/// than the largest (the interactive size while the view moved) are scaled up to it,
+/// nearest pixel, so every frame fills the picture.
+pub fn save_animation(frames: &[RgbaImage], fps: u16, path: &Path) -> Result<(), AnimationError> {
+    let (w, h) = frames
+        .iter()
+        .map(|f| (f.width, f.height))
+        .max_by_key(|(w, h)| u64::from(*w) * u64::from(*h))
+        .ok_or_else(|| AnimationError::Empty(path.to_path_buf()))?;
+    let fail = |message: String| AnimationError::Write { path: path.to_path_buf(), message };
+    let file = std::fs::File::create(path).map_err(|e| fail(e.to_string()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+    enc.set_color(png::ColorType::Rgba);
+    enc.set_depth(png::BitDepth::Eight);
+    let n = u32::try_from(frames.len()).map_err(|_| fail("too many frames".into()))?;
+    enc.set_animated(n, 0).map_err(|e| fail(e.to_string()))?;
+    enc.set_frame_delay(1, fps.max(1)).map_err(|e| fail(e.to_string()))?;
+    let mut writer = enc.write_header().map_err(|e| fail(e.to_string()))?;
+    for f in frames {
+        let data = if (f.width, f.height) == (w, h) { f.data.clone() } else { scale_nearest(f, w, h) };
+        writer.write_image_data(&data).map_err(|e| fail(e.to_string()))?;
+    }
+    writer.finish().map_err(|e| fail(e.to_string()))
+}
+
+/// `f` scaled to `w`×`h`, nearest pixel.
+fn scale_nearest(f: &RgbaImage, w: u32, h: u32) -> Vec<u8> {
+    let mut out = Vec::with_capacity((w * h * 4) as usize);
+    for y in 0..h {
+        let sy = (u64::from(y) * u64::from(f.height) / u64::from(h.max(1))) as u32;
+        for x in 0..w {
+            let sx = (u64::from(x) * u64::from(f.width) / u64::from(w.max(1))) as u32;
+            let k = ((sy * f.width + sx) * 4) as usize;
+            out.extend_from_slice(f.data.get(k..k + 4).unwrap_or(&[0, 0, 0, 255]));
+        }
+    }
+    out
+}

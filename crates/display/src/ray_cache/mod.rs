@@ -182,6 +182,11 @@ impl RayCache {
         }
     }
 
+    /// The frame size the cache holds, (width, height).
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
     /// The tunables.
     pub fn config(&self) -> &RayCacheConfig {
         &self.config

@@ -30,6 +30,7 @@ use crate::ray_cache::{FrameCounts, RayCache, SceneChange};
 use crate::shader_types::BlitParams;
 use selvedge_core::deform::DeformedSampler;
 
+pub mod frames;
 mod surface;
 
 use surface::{save_blitted, save_copy, Surface};
