@@ -44,16 +44,39 @@ enum Command {
     Record(cmd::record::RecordArgs),
     /// The station window: a view of a trained model rendered on the GPU.
     View(cmd::view::ViewArgs),
+    /// The exhibition station: devices or recordings → fabric motion → frames.
+    Station(cmd::station::StationArgs),
     /// The whole pipeline on the built-in tapestry: scene, train, render, eval.
     Demo(cmd::demo::DemoArgs),
 }
 
-fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_env("SELVEDGE_LOG"))
+/// Log lines to stderr (filtered by `SELVEDGE_LOG`), and with `trace` every span into a
+/// Chrome trace file (opens in Perfetto); the guard flushes the trace when dropped.
+fn init_tracing(trace: Option<&std::path::Path>) -> Option<tracing_chrome::FlushGuard> {
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
+    use tracing_subscriber::Layer;
+    let log = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
-        .init();
+        .with_filter(tracing_subscriber::EnvFilter::from_env("SELVEDGE_LOG"));
+    let (chrome, guard) = match trace {
+        Some(path) => {
+            let (layer, guard) = tracing_chrome::ChromeLayerBuilder::new().file(path).include_args(true).build();
+            (Some(layer), Some(guard))
+        }
+        None => (None, None),
+    };
+    tracing_subscriber::registry().with(log).with(chrome).init();
+    guard
+}
+
+fn main() -> ExitCode {
     let cli = Cli::parse();
+    let trace = match &cli.command {
+        Command::Station(a) => a.trace_path(),
+        _ => None,
+    };
+    let _trace = init_tracing(trace.as_deref());
     let result = match cli.command {
         Command::Scene(a) => cmd::scene::run(a),
         Command::Train(a) => cmd::train::run(a).map(|_| ()),
@@ -69,6 +92,7 @@ fn main() -> ExitCode {
         Command::Replay(a) => cmd::replay::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::View(a) => cmd::view::run(a),
+        Command::Station(a) => cmd::station::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

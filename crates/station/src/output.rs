@@ -4,25 +4,9 @@ use anyhow::{bail, Result};
 
 /// Parses a background colour: `white`, `black`, or `r,g,b` in [0, 1].
 pub fn parse_background(s: &str) -> Result<[f32; 3]> {
-    match s {
-        "white" => Ok([1.0; 3]),
-        "black" => Ok([0.0; 3]),
-        _ => {
-            let parts: Vec<&str> = s.split(',').collect();
-            if parts.len() != 3 {
-                bail!("--background {s:?}: expected white, black or r,g,b with values in [0,1]");
-            }
-            let mut c = [0f32; 3];
-            for (k, p) in parts.iter().enumerate() {
-                let v: f32 =
-                    p.trim().parse().map_err(|_| anyhow::anyhow!("--background {s:?}: {p:?} is not a number"))?;
-                if !(0.0..=1.0).contains(&v) {
-                    bail!("--background {s:?}: {v} is outside [0, 1]");
-                }
-                c[k] = v;
-            }
-            Ok(c)
-        }
+    match selvedge_runtime::config::parse_background(s) {
+        Some(c) => Ok(c),
+        None => bail!("--background {s:?}: expected white, black or r,g,b with each value a number in [0, 1]"),
     }
 }
 

@@ -1,11 +1,16 @@
 //! `selvedge demo`: the main job on the built-in default — generate the tapestry, train,
-//! render its test views and print PSNR/SSIM; then press the fabric 6 cm deep with the
-//! sheet solver and score the deformed render against the generator's exact ground
-//! truth of the pressed sheet.
+//! render its test views and print PSNR/SSIM; press the fabric 6 cm deep with the sheet
+//! solver and score the deformed render against the generator's exact ground truth of the
+//! pressed sheet; then run the station on the bundled visit (a press, a drag, a pinch on
+//! a touchscreen and a tilt of the IMU; `tests/fixtures/station/`), writing its frames as
+//! PNGs and one animated PNG and printing FPS and latency. The scene and model are kept
+//! in the output folder and reused by the next run with the same settings (`--fresh`
+//! rebuilds them); `--window` shows the station in a window as it runs.
 
 use crate::output::{print_eval, print_json};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::deform::RestSheet;
@@ -15,10 +20,13 @@ use selvedge_core::train::{train_within, Budget, TrainEvent, TrainOutcome, Train
 use selvedge_core::{NerfModel, TrainConfig};
 use selvedge_display::headless::render_split;
 use selvedge_physics::{builtin_materials, solve_static, LoadCase, PointLoad, Sheet, SheetMesh, DEFAULT_MESH};
+use selvedge_runtime::StationConfig;
 use selvedge_synth::{generate_tapestry, TapestryOptions};
 use selvedge_types::scene::{DisplacementField, SceneSpec};
 use selvedge_types::MonotonicClock;
 use std::path::{Path, PathBuf};
+
+use super::station::{print_station, run_station, stop_on_ctrl_c, StationRun};
 
 /// Arguments of `selvedge demo`.
 #[derive(Args, Debug, Clone)]
@@ -42,6 +50,28 @@ pub struct DemoArgs {
     /// Print the scores as one JSON document at the end.
     #[arg(long)]
     pub json: bool,
+    /// Rebuild the scene and the model even when the output folder has them.
+    #[arg(long)]
+    pub fresh: bool,
+    /// Show the station in a window (real time) instead of only writing its frames.
+    #[arg(long)]
+    pub window: bool,
+    /// The bundled station recordings (press-drag-pinch.hid, tilt.serial).
+    #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/station"))]
+    pub recordings: PathBuf,
+}
+
+/// What the cached scene and model were made with (`demo.json` in the output folder).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+struct DemoStamp {
+    res: u32,
+    train_views: usize,
+    test_views: usize,
+    seed: u64,
+    seconds: Option<f64>,
+    steps: Option<u32>,
+    train_steps: u64,
+    train_seconds: f64,
 }
 
 /// What the demo's size and training budget are.
@@ -116,15 +146,21 @@ fn train(scene: &Path, out: &Path, plan: &DemoPlan, seed: u64) -> Result<TrainOu
     let TrainingSetup { data, model, holdout, .. } = setup;
     let mut trainer = Trainer::new(model, &data, TrainConfig::default(), seed);
     let clock = MonotonicClock::new();
+    let bar = ProgressBar::new(1000);
+    bar.set_style(
+        ProgressStyle::with_template("  training {elapsed_precise} [{bar:30}] {percent:>3}% {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut held_out = String::new();
     let outcome = train_within(&mut trainer, budget, holdout.as_ref(), &clock, |event| match event {
-        TrainEvent::Holdout(p) => {
-            eprintln!("  {:.0} s, step {}: held-out {:.2} dB", p.seconds, p.step, p.holdout_psnr_db)
-        }
-        TrainEvent::Step { stats, .. } if stats.step % 500 == 0 => {
-            eprintln!("  step {}: loss {:.5}", stats.step, stats.loss)
+        TrainEvent::Holdout(p) => held_out = format!(", held-out {:.2} dB", p.holdout_psnr_db),
+        TrainEvent::Step { stats, progress, .. } if stats.step % 10 == 0 => {
+            bar.set_position((progress * 1000.0) as u64);
+            bar.set_message(format!("step {} loss {:.5}{held_out}", stats.step, stats.loss));
         }
         TrainEvent::Step { .. } => {}
     });
+    bar.finish_and_clear();
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
     }
@@ -153,6 +189,46 @@ fn render(model: &NerfModel, data: &Path, split: &str, out: &Path, displacement:
     Ok(())
 }
 
+/// The scene, its pressed twin and the trained model: reused from `out` when its
+/// `demo.json` says they were made with this plan, else made (and stamped).
+fn scene_and_model(a: &DemoArgs, plan: &DemoPlan, out: &Path) -> Result<DemoStamp> {
+    let (scene, pressed, press, model) =
+        (out.join("scene"), out.join("pressed"), out.join("press.csv"), out.join("model.safetensors"));
+    let stamp_path = out.join("demo.json");
+    let wanted = |train_steps, train_seconds| DemoStamp {
+        res: plan.res,
+        train_views: plan.train_views,
+        test_views: plan.test_views,
+        seed: a.seed,
+        seconds: plan.seconds,
+        steps: plan.steps,
+        train_steps,
+        train_seconds,
+    };
+    if !a.fresh && model.is_file() && scene.join("scene.toml").is_file() && pressed.is_dir() && press.is_file() {
+        let cached: Option<DemoStamp> =
+            std::fs::read_to_string(&stamp_path).ok().and_then(|t| serde_json::from_str(&t).ok());
+        if let Some(c) = cached.filter(|c| *c == wanted(c.train_steps, c.train_seconds)) {
+            eprintln!("[1-3/7] reusing the scene and the model in {} (--fresh rebuilds them)", out.display());
+            return Ok(c);
+        }
+    }
+    eprintln!("[1/7] generating the tapestry scene in {}", scene.display());
+    tapestry(plan, a.seed, &scene, plan.train_views, None)?;
+    eprintln!("[2/7] pressing the sheet 6 cm deep at its centre (sheet solver) and rendering the ground truth");
+    press_sheet(&scene.join("scene.toml"), [0.5, 0.7], 0.06, &press)?;
+    tapestry(plan, a.seed, &pressed, 0, Some(&press))?;
+    match (plan.seconds, plan.steps) {
+        (Some(s), _) => eprintln!("[3/7] training for {s} s"),
+        (None, n) => eprintln!("[3/7] training for {} steps", n.unwrap_or(0)),
+    }
+    let trained = train(&scene, &model, plan, a.seed)?;
+    let stamp = wanted(u64::from(trained.steps), trained.seconds);
+    std::fs::write(&stamp_path, serde_json::to_string_pretty(&stamp)?)
+        .with_context(|| format!("writing {}", stamp_path.display()))?;
+    Ok(stamp)
+}
+
 /// Runs the command.
 pub fn run(a: DemoArgs) -> Result<()> {
     let plan = DemoPlan::of(&a);
@@ -162,30 +238,50 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let press = a.out.join("press.csv");
     let pressed = a.out.join("pressed");
     let pressed_pred = a.out.join("pressed_renders");
-    eprintln!("[1/6] generating the tapestry scene in {}", scene.display());
-    tapestry(&plan, a.seed, &scene, plan.train_views, None)?;
-    eprintln!("[2/6] pressing the sheet 6 cm deep at its centre (sheet solver) and rendering the ground truth");
-    press_sheet(&scene.join("scene.toml"), [0.5, 0.7], 0.06, &press)?;
-    tapestry(&plan, a.seed, &pressed, 0, Some(&press))?;
-    match (plan.seconds, plan.steps) {
-        (Some(s), _) => eprintln!("[3/6] training for {s} s"),
-        (None, n) => eprintln!("[3/6] training for {} steps", n.unwrap_or(0)),
-    }
-    let trained = train(&scene, &model, &plan, a.seed)?;
-    eprintln!("[4/6] rendering the test views to {}", pred.display());
+    let trained = scene_and_model(&a, &plan, &a.out)?;
+    eprintln!("[4/7] rendering the test views to {}", pred.display());
     let trained_model = checkpoint::load(&model)?;
     render(&trained_model, &scene, "test", &pred, None)?;
-    eprintln!("[5/6] scoring against the generator's ground truth");
+    eprintln!("[5/7] scoring against the generator's ground truth");
     let test = score(&scene, "test", &pred)?;
-    eprintln!("[6/6] rendering the pressed tapestry (--displacement) and scoring it against the pressed ground truth");
+    eprintln!("[6/7] rendering the pressed tapestry (--displacement) and scoring it against the pressed ground truth");
     render(&trained_model, &pressed, "deformed_test", &pressed_pred, Some(&press))?;
     let deformed = score(&pressed, "deformed_test", &pressed_pred)?;
+    let frames = a.out.join("station");
+    let visit = [a.recordings.join("press-drag-pinch.hid"), a.recordings.join("tilt.serial")];
+    if let Some(missing) = visit.iter().find(|p| !p.is_file()) {
+        bail!("{}: the bundled station recording is missing; give their folder with --recordings", missing.display());
+    }
+    eprintln!(
+        "[7/7] the station: the bundled visit (press, drag, pinch, tilt) replayed {} into {}",
+        if a.window { "in a window, in real time," } else { "lock-step" },
+        frames.display()
+    );
+    let mut config = StationConfig::default();
+    config.model.path = model.clone();
+    config.dataset.path = scene.clone();
+    config.render.size = plan.res.min(128);
+    config.render.interactive_size = config.render.size / 2;
+    config.output.frames_dir = Some(frames.clone());
+    let run = StationRun {
+        replay: visit.to_vec(),
+        realtime: a.window,
+        window: a.window,
+        animation: Some(frames.join("station.png")),
+        ..StationRun::default()
+    };
+    let (summary, _) = run_station(config, &run, stop_on_ctrl_c(&run)?)?;
+    print_station(&summary);
     if a.json {
+        let e = summary.latency_ms.end_to_end;
         print_json(&serde_json::json!({
-            "train_steps": trained.steps,
-            "train_seconds": trained.seconds,
+            "train_steps": trained.train_steps,
+            "train_seconds": trained.train_seconds,
             "test": {"psnr_db": test.psnr_db, "ssim": test.ssim},
             "pressed": {"psnr_db": deformed.psnr_db, "ssim": deformed.ssim},
+            "station": {"frames": summary.frames, "fps": summary.fps,
+                "end_to_end_ms": {"mean": e.mean, "p50": e.p50, "p99": e.p99},
+                "touches": summary.touches.len(), "frames_sha256": summary.frames_sha256},
         }))?;
     }
     Ok(())

@@ -13,5 +13,6 @@ pub mod record;
 pub mod render;
 pub mod replay;
 pub mod scene;
+pub mod station;
 pub mod train;
 pub mod view;

@@ -8,11 +8,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use super::flags::AlgorithmFlag;
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Args;
-use selvedge_mock::recording::Recording;
-use selvedge_mock::replay::{Replay, ReplaySource};
-use selvedge_perception::device::DeviceId;
+use selvedge_mock::replay::{read_sources, Replay};
 use selvedge_perception::imu::AhrsChoice;
 use selvedge_perception::pipeline::{PerceptionPipeline, PipelineParams};
 use selvedge_types::{Clock, InputFrame, MonotonicClock, Timestamp, VirtualClock};
@@ -54,17 +52,8 @@ pub fn run(a: ReplayArgs) -> Result<()> {
     if !(a.delay.is_finite() && (0.0..=1.0).contains(&a.delay)) {
         bail!("--delay {}: must be between 0 and 1 s", a.delay);
     }
-    let descriptor = match &a.descriptor {
-        Some(p) => Some(
-            Recording::read(p)?
-                .descriptor
-                .with_context(|| format!("{}: no R: (report descriptor) line", p.display()))?,
-        ),
-        None => None,
-    };
-    let mut sources = Vec::new();
-    for (i, f) in a.files.iter().enumerate() {
-        let s = ReplaySource::read(f, DeviceId(i as u16), descriptor.as_deref())?;
+    let sources = read_sources(&a.files, a.descriptor.as_deref())?;
+    for (f, s) in a.files.iter().zip(&sources) {
         if s.reordered() > 0 {
             eprintln!(
                 "{}: {} events stamped before the one above them; replayed in file order",
@@ -72,7 +61,6 @@ pub fn run(a: ReplayArgs) -> Result<()> {
                 s.reordered()
             );
         }
-        sources.push(s);
     }
     let params = PipelineParams {
         delay_s: a.delay,
