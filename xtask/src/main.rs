@@ -20,6 +20,7 @@ mod bench_deform;
 mod bench_display;
 mod bench_perception;
 mod bench_physics;
+mod bench_station;
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -36,11 +37,16 @@ fn main() -> Result<()> {
             Some("physics") => bench_physics::bench_physics(&root, &args[2..]),
             Some("perception") => bench_perception::bench_perception(&root),
             Some("display") => bench_display::bench_display(&root, &args[2..]),
-            other => bail!("unknown benchmark {other:?}; available: nerf, deform, physics, perception, display"),
+            Some("station") => bench_station::bench_station(&root, &args[2..]),
+            other => {
+                bail!("unknown benchmark {other:?}; available: nerf, deform, physics, perception, display, station")
+            }
         },
         Some("layering") => layering(&root),
         _ => {
-            eprintln!("usage: cargo xtask <ci | layering | bench nerf|deform|physics|perception|display [options]>");
+            eprintln!(
+                "usage: cargo xtask <ci | layering | bench nerf|deform|physics|perception|display|station [options]>"
+            );
             std::process::exit(2);
         }
     }
@@ -86,8 +92,10 @@ fn ci(root: &Path) -> Result<()> {
 }
 
 /// The README's first command in miniature: `selvedge demo --quick` (a 64² tapestry,
-/// 400 training steps, the 6 cm press), its printed scores checked against floors that
-/// sit ~2 dB under what it measures (test 29.4 dB / SSIM 0.959, pressed 28.9 / 0.954).
+/// 400 training steps, the 6 cm press, the station on the bundled visit), its printed
+/// scores checked against floors that sit ~2 dB under what it measures (test 29.4 dB /
+/// SSIM 0.959, pressed 28.9 / 0.954), and its station run against the visit (every
+/// frame of the 4 s recording, its four touches).
 fn demo_quick(root: &Path) -> Result<()> {
     let out = root.join("target/demo-quick");
     let out = out.to_str().context("non-UTF-8 path")?;
@@ -103,6 +111,13 @@ fn demo_quick(root: &Path) -> Result<()> {
         if !(psnr >= psnr_floor && ssim >= ssim_floor) {
             bail!("demo --quick: {split} scores PSNR {psnr:.2} dB / SSIM {ssim:.4}, under the floors {psnr_floor} / {ssim_floor}");
         }
+    }
+    let station = &scores["station"];
+    let frames = station["frames"].as_u64().with_context(|| format!("no station.frames in {last}"))?;
+    let touches = station["touches"].as_u64().with_context(|| format!("no station.touches in {last}"))?;
+    eprintln!("demo --quick station: {frames} frames, {touches} touches, {}", station["end_to_end_ms"]);
+    if frames < 120 || touches != 4 {
+        bail!("demo --quick: the station showed {frames} frames and {touches} touches of the bundled visit (want ≥ 120, 4)");
     }
     Ok(())
 }
