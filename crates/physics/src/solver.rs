@@ -232,6 +232,33 @@ impl SheetSolver {
 }
 
 impl SheetDisplacement {
+    /// A displacement given by its Hermite nodal values (per node: value, ∂/∂s, ∂/∂t,
+    /// ∂²/∂s∂t) of u_s, u_t and u_n on `mesh`, e.g. a learned model sampled at the nodes.
+    pub fn from_nodal(mesh: SheetMesh, components: [Vec<f64>; 3]) -> Result<Self, PhysicsError> {
+        let n = mesh.node_count() * DOFS_PER_NODE;
+        if let Some((c, v)) = components.iter().enumerate().find(|(_, v)| v.len() != n) {
+            return Err(PhysicsError::Unsupported(format!(
+                "nodal displacement component {c} has {} values, the mesh needs {n}",
+                v.len()
+            )));
+        }
+        if components.iter().flatten().any(|x| !x.is_finite()) {
+            return Err(PhysicsError::Numerical("a nodal displacement value is not finite".into()));
+        }
+        Ok(SheetDisplacement { mesh, components })
+    }
+
+    /// The sum of two displacements on the same mesh (linear theory: the response to the
+    /// sum of their loads).
+    pub fn plus(&self, other: &SheetDisplacement) -> Result<SheetDisplacement, PhysicsError> {
+        if self.mesh != other.mesh {
+            return Err(PhysicsError::Unsupported("adding displacements on different meshes".into()));
+        }
+        let components =
+            std::array::from_fn(|c| self.components[c].iter().zip(&other.components[c]).map(|(a, b)| a + b).collect());
+        Ok(SheetDisplacement { mesh: self.mesh.clone(), components })
+    }
+
     /// The mesh.
     pub fn mesh(&self) -> &SheetMesh {
         &self.mesh

@@ -18,15 +18,18 @@
 
 pub mod encoding;
 pub mod jet;
+mod local;
 mod train;
 
+pub use local::{LoadSupport, LocalUpdate, LocalUpdateReport};
 pub use train::{relative_l2, NetworkTrainer, TrainReport};
 
 use encoding::{LevelTap, SplineGridEncoding};
 use jet::Jet;
 use rand::{Rng, SeedableRng};
 
-use selvedge_physics::Sheet;
+use selvedge_physics::mesh::DOFS_PER_NODE;
+use selvedge_physics::{PhysicsError, Sheet, SheetDisplacement, SheetMesh};
 use selvedge_types::scene::EdgeCondition;
 
 /// Outputs: w, M_ss, M_tt, M_st (scaled).
@@ -265,6 +268,24 @@ impl DeformationNetwork {
     /// u_n at (s, t).
     pub fn displacement(&self, s: f64, t: f64, tape: &mut Tape) -> f64 {
         self.forward(s, t, tape).w.v
+    }
+
+    /// The network's u_n on `mesh` as a sheet displacement (Hermite nodal values from
+    /// the output's value and derivatives; no in-plane part), for the physics that takes
+    /// a static response.
+    pub fn static_response(&self, mesh: &SheetMesh) -> Result<SheetDisplacement, PhysicsError> {
+        let [ni, nj] = mesh.nodes();
+        let mut u_n = vec![0.0; mesh.node_count() * DOFS_PER_NODE];
+        let mut tape = Tape::default();
+        for j in 0..nj {
+            for i in 0..ni {
+                let [s, t] = mesh.node_position(i, j);
+                let w = self.forward(s, t, &mut tape).w;
+                u_n[mesh.node(i, j) * DOFS_PER_NODE..][..DOFS_PER_NODE].copy_from_slice(&[w.v, w.s, w.t, w.st]);
+            }
+        }
+        let zero = vec![0.0; u_n.len()];
+        SheetDisplacement::from_nodal(mesh.clone(), [zero.clone(), zero, u_n])
     }
 
     /// Parameters (read-only).

@@ -105,3 +105,67 @@ fn trained_network_approaches_the_solver_on_a_plate_touch() {
     assert!(err < 0.05, "relative L2 error {err} ({rep:?})");
     assert!(rep.energy < 0.0 && rep.hooke.is_finite() && rep.mechanics.is_finite());
 }
+
+#[test]
+fn every_entry_that_weights_a_point_of_the_support_is_updatable() {
+    let enc = encoding::SplineGridEncoding::new([1.0, 1.2], 4, 5, 2);
+    let support = LoadSupport { discs: vec![([0.93, 0.1], 0.04)] };
+    let entries: std::collections::HashSet<usize> = enc.entries_meeting(&support, 0).into_iter().collect();
+    let mut taps = Vec::new();
+    for k in 0..400 {
+        let (r, th) = (0.04 * ((k % 20) as f64 / 19.0), std::f64::consts::TAU * (k / 20) as f64 / 20.0);
+        let (s, t) = ((0.93 + r * th.cos()).clamp(0.0, 1.0), (0.1 + r * th.sin()).clamp(0.0, 1.2));
+        enc.taps(s, t, &mut taps);
+        for tap in &taps {
+            for (c, &i) in tap.index.iter().enumerate() {
+                if tap.weight[c].v.abs() > 0.0 {
+                    assert!(entries.contains(&i) && entries.contains(&(i + 1)), "entry {i} weights ({s}, {t})");
+                }
+            }
+        }
+    }
+    // Local: a 4 cm disc near a corner leaves most of the table alone.
+    assert!(entries.len() * 4 < enc.table_len, "{} of {}", entries.len(), enc.table_len);
+    // Neighbours widen it.
+    assert!(enc.entries_meeting(&support, 1).len() > entries.len());
+}
+
+#[test]
+fn a_local_update_follows_a_moved_touch_and_leaves_the_rest_of_the_grid_alone() {
+    let sheet = plate(ss(), Prestress::NONE);
+    let solver =
+        SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(32, sheet.size)).unwrap_or_else(|e| panic!("{e}"));
+    let mut tr =
+        NetworkTrainer::new(sheet.clone(), touch(), NetworkConfig::default(), 1).unwrap_or_else(|e| panic!("{e}"));
+    tr.set_batch(512);
+    tr.train(600, 1e-2);
+    let moved = LoadCase {
+        points: vec![PointLoad { at: [0.6, 0.75], force: [0.0, 0.0, 1.0], radius: 0.05 }],
+        ..Default::default()
+    };
+    let reference = solver.solve(&moved).unwrap_or_else(|e| panic!("{e}"));
+    let error = |tr: &NetworkTrainer| relative_l2(tr.network(), |s, t| reference.sample(s, t)[2], sheet.size, 40);
+    let before = error(&tr);
+    let params = tr.network().params().to_vec();
+    let update = LocalUpdate { steps: 60, ..LocalUpdate::default() };
+    let rep = tr.local_update(moved.clone(), &update).unwrap_or_else(|e| panic!("{e}"));
+    let after = error(&tr);
+    assert!(after < 0.5 * before, "error vs solver {before} → {after} ({rep:?})");
+    assert!(rep.loss_after < rep.loss_before, "{rep:?}");
+    assert!(rep.entries_updated < rep.table_entries && rep.steps == 60, "{rep:?}");
+    // Entries outside Ω_p (and its neighbours) keep their bits.
+    let support = LoadSupport::of_change(&touch(), &moved, update.support_margin_m, sheet.size);
+    let inside: std::collections::HashSet<usize> =
+        tr.network().encoding.entries_meeting(&support, update.neighbours).into_iter().collect();
+    let table = tr.network().encoding.table_len;
+    let changed = (0..table).filter(|k| tr.network().params()[*k].to_bits() != params[*k].to_bits()).count();
+    assert!(changed > 0);
+    for k in (0..table).filter(|k| !inside.contains(k)) {
+        assert_eq!(tr.network().params()[k].to_bits(), params[k].to_bits(), "entry {k} outside Ω_p changed");
+    }
+    // The same load again changes nothing.
+    let now = tr.network().params().to_vec();
+    let again = tr.local_update(moved, &update).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((again.steps, tr.network().params() == now.as_slice()), (0, true));
+    eprintln!("local update: error {before:.3} → {after:.3}, {rep:?}");
+}

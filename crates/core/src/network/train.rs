@@ -35,9 +35,10 @@ pub struct TrainReport {
 
 /// One collocation point: interior or on an edge.
 #[derive(Debug, Clone, Copy)]
-enum Sample {
-    /// (point, drawn uniformly over the sheet?)
-    Interior([f64; 2], bool),
+pub(super) enum Sample {
+    /// (point, its share of the area in the strain-energy estimate, m²: the area over
+    /// the number of points drawn uniformly there; 0 for points drawn elsewhere)
+    Interior([f64; 2], f64),
     /// A point of the contact quadrature with its weight (load work).
     Load([f64; 2], f64),
     /// (point, axis of the edge normal, free edge?)
@@ -46,24 +47,30 @@ enum Sample {
 
 /// Trains a [`DeformationNetwork`] for one sheet and load.
 pub struct NetworkTrainer {
-    sheet: Sheet,
+    pub(super) sheet: Sheet,
     load: LoadCase,
-    network: DeformationNetwork,
-    rng: rand_pcg::Pcg64,
+    pub(super) network: DeformationNetwork,
+    pub(super) rng: rand_pcg::Pcg64,
     m1: Vec<f64>,
     m2: Vec<f64>,
     step: usize,
-    contact_radius: f64,
-    load_density: f64,
-    total_force: f64,
-    load_points: Vec<([f64; 2], f64)>,
+    pub(super) terms: LoadTerms,
     batch: usize,
 }
 
-impl NetworkTrainer {
-    /// A trainer for `sheet` under `load`, whose forces must have a contact area (a
-    /// collocation method cannot see a point force) and act normal to the sheet.
-    pub fn new(sheet: Sheet, load: LoadCase, config: NetworkConfig, seed: u64) -> Result<Self, PhysicsError> {
+/// What the losses need to know of a load: its contact quadrature and scales.
+#[derive(Debug, Clone)]
+pub(super) struct LoadTerms {
+    pub(super) contact_radius: f64,
+    load_density: f64,
+    total_force: f64,
+    pub(super) load_points: Vec<([f64; 2], f64)>,
+}
+
+impl LoadTerms {
+    /// The terms of `load` on `sheet`, whose forces must have a contact area and act
+    /// normal to the sheet.
+    fn new(sheet: &Sheet, load: &LoadCase) -> Result<Self, PhysicsError> {
         let mut radius = f64::INFINITY;
         let mut total = load.pressure.abs() * sheet.size[0] * sheet.size[1];
         for p in &load.points {
@@ -84,13 +91,6 @@ impl NetworkTrainer {
         if !radius.is_finite() {
             radius = 0.1 * sheet.size[0].min(sheet.size[1]);
         }
-        let l = sheet.size[0].max(sheet.size[1]);
-        let d = sheet.material.bending_rigidity();
-        let tension = 0.5 * sheet.prestress.max_tension(sheet.size);
-        let log = (l / radius).ln().max(1.0);
-        let w_scale = total / (2.0 * std::f64::consts::PI * tension / log + 86.0 * d / (l * l));
-        let m_scale = total / (4.0 * std::f64::consts::PI);
-        let network = DeformationNetwork::new(&sheet, config, w_scale, m_scale, seed);
         // The load's work −∫ f w uses the contact quadrature on a fine reference mesh
         // (weights are force × quadrature weight), plus uniform pressure by a grid rule.
         let fine = SheetMesh::new([64, 64], sheet.size);
@@ -110,6 +110,27 @@ impl NetworkTrainer {
                 }
             }
         }
+        Ok(LoadTerms {
+            contact_radius: radius,
+            load_density: total * contact_pressure(0.0, radius),
+            total_force: total,
+            load_points,
+        })
+    }
+}
+
+impl NetworkTrainer {
+    /// A trainer for `sheet` under `load`, whose forces must have a contact area (a
+    /// collocation method cannot see a point force) and act normal to the sheet.
+    pub fn new(sheet: Sheet, load: LoadCase, config: NetworkConfig, seed: u64) -> Result<Self, PhysicsError> {
+        let terms = LoadTerms::new(&sheet, &load)?;
+        let l = sheet.size[0].max(sheet.size[1]);
+        let d = sheet.material.bending_rigidity();
+        let tension = 0.5 * sheet.prestress.max_tension(sheet.size);
+        let log = (l / terms.contact_radius).ln().max(1.0);
+        let w_scale = terms.total_force / (2.0 * std::f64::consts::PI * tension / log + 86.0 * d / (l * l));
+        let m_scale = terms.total_force / (4.0 * std::f64::consts::PI);
+        let network = DeformationNetwork::new(&sheet, config, w_scale, m_scale, seed);
         let n = network.parameter_count();
         Ok(Self {
             sheet,
@@ -119,12 +140,27 @@ impl NetworkTrainer {
             m1: vec![0.0; n],
             m2: vec![0.0; n],
             step: 0,
-            contact_radius: radius,
-            load_density: total * contact_pressure(0.0, radius),
-            total_force: total,
-            load_points,
+            terms,
             batch: 2048,
         })
+    }
+
+    /// Trains for `load` from now on (same rules as [`NetworkTrainer::new`]); the
+    /// network keeps its parameters and output units, so what it learnt is the start.
+    pub fn set_load(&mut self, load: LoadCase) -> Result<(), PhysicsError> {
+        self.terms = LoadTerms::new(&self.sheet, &load)?;
+        self.load = load;
+        Ok(())
+    }
+
+    /// The load trained for.
+    pub fn load(&self) -> &LoadCase {
+        &self.load
+    }
+
+    /// The sheet.
+    pub fn sheet(&self) -> &Sheet {
+        &self.sheet
     }
 
     /// Collocation points per step (interior; edges get an eighth more).
@@ -160,13 +196,20 @@ impl NetworkTrainer {
                 let th = std::f64::consts::TAU * u2;
                 out.push(Sample::Interior(
                     [(c[0] + rad * th.cos()).clamp(0.0, w), (c[1] + rad * th.sin()).clamp(0.0, h)],
-                    false,
+                    0.0,
                 ));
             } else {
-                out.push(Sample::Interior([self.rng.gen_range(0.0..w), self.rng.gen_range(0.0..h)], true));
+                out.push(Sample::Interior([self.rng.gen_range(0.0..w), self.rng.gen_range(0.0..h)], 1.0));
             }
         }
-        for (x, wt) in &self.load_points {
+        let uniform = out.iter().filter(|s| matches!(s, Sample::Interior(_, a) if *a > 0.0)).count().max(1);
+        let share = w * h / uniform as f64;
+        for s in &mut out {
+            if let Sample::Interior(_, a) = s {
+                *a *= share;
+            }
+        }
+        for (x, wt) in &self.terms.load_points {
             out.push(Sample::Load(*x, *wt));
         }
         let per_edge = self.batch / 32;
@@ -190,47 +233,46 @@ impl NetworkTrainer {
     }
 
     /// Loss terms and their gradient for one batch.
-    fn batch_loss(&self, samples: &[Sample]) -> (TrainReport, Vec<f64>) {
+    pub(super) fn batch_loss(&self, samples: &[Sample]) -> (TrainReport, Vec<f64>) {
         let n_int = samples.iter().filter(|s| matches!(s, Sample::Interior(..))).count().max(1) as f64;
-        let n_uni = samples.iter().filter(|s| matches!(s, Sample::Interior(_, true))).count().max(1) as f64;
         let n_edge = samples.iter().filter(|s| matches!(s, Sample::Edge(..))).count().max(1) as f64;
         let np = self.network.parameter_count();
-        let chunk = samples.len().div_ceil(rayon::current_num_threads().max(1) * 4).max(1);
-        samples
+        // Chunks of a fixed size summed in order: the same batch gives the same bits
+        // whatever the thread count or the pool's scheduling (a replay is repeatable).
+        let chunk = 64;
+        let parts: Vec<(TrainReport, Vec<f64>)> = samples
             .par_chunks(chunk)
             .map(|part| {
                 let mut grad = vec![0.0; np];
                 let mut rep = TrainReport::default();
                 let mut tape = Tape::default();
                 for s in part {
-                    let g = self.point_loss(s, [n_int, n_uni, n_edge], &mut tape, &mut rep);
+                    let g = self.point_loss(s, [n_int, n_edge], &mut tape, &mut rep);
                     self.network.backward(&tape, &g, &mut grad);
                 }
                 (rep, grad)
             })
-            .reduce(
-                || (TrainReport::default(), vec![0.0; np]),
-                |(mut ra, mut ga), (rb, gb)| {
-                    ra.mechanics += rb.mechanics;
-                    ra.hooke += rb.hooke;
-                    ra.normal += rb.normal;
-                    ra.boundary += rb.boundary;
-                    ra.energy += rb.energy;
-                    ga.iter_mut().zip(&gb).for_each(|(a, b)| *a += b);
-                    (ra, ga)
-                },
-            )
+            .collect();
+        parts.into_iter().fold((TrainReport::default(), vec![0.0; np]), |(mut ra, mut ga), (rb, gb)| {
+            ra.mechanics += rb.mechanics;
+            ra.hooke += rb.hooke;
+            ra.normal += rb.normal;
+            ra.boundary += rb.boundary;
+            ra.energy += rb.energy;
+            ga.iter_mut().zip(&gb).for_each(|(a, b)| *a += b);
+            (ra, ga)
+        })
     }
 
     /// Loss contributions of one point and the adjoint of the outputs.
-    fn point_loss(&self, sample: &Sample, counts: [f64; 3], tape: &mut Tape, rep: &mut TrainReport) -> NetworkPoint {
+    fn point_loss(&self, sample: &Sample, counts: [f64; 2], tape: &mut Tape, rep: &mut TrainReport) -> NetworkPoint {
         let mat = &self.sheet.material;
         let (d, nu) = (mat.bending_rigidity(), mat.poisson_ratio());
         let ms = self.network.m_scale;
-        let [n_int, n_uni, n_edge] = counts;
+        let [n_int, n_edge] = counts;
         let mut g = NetworkPoint::default();
         // Energy terms are in units of the load's work scale P·w_scale.
-        let e_scale = self.total_force * self.network.w_scale;
+        let e_scale = self.terms.total_force * self.network.w_scale;
         match *sample {
             Sample::Load([s, t], weight) => {
                 let p = self.network.forward(s, t, tape);
@@ -239,7 +281,7 @@ impl NetworkTrainer {
                 g.w.v -= weight / e_scale;
                 g
             }
-            Sample::Interior([s, t], uniform) => {
+            Sample::Interior([s, t], area) => {
                 let p = self.network.forward(s, t, tape);
                 let [nss, ntt, _] = self.sheet.prestress.at(s, t);
                 // ∂N/∂s and ∂N/∂t by central differences of the (piecewise linear) prestress.
@@ -247,7 +289,7 @@ impl NetworkTrainer {
                 let dnss = (self.sheet.prestress.at(s + e, t)[0] - self.sheet.prestress.at(s - e, t)[0]) / (2.0 * e);
                 let dntt = (self.sheet.prestress.at(s, t + e)[1] - self.sheet.prestress.at(s, t - e)[1]) / (2.0 * e);
                 let f = self.load_density(s, t);
-                let f0 = self.load_density;
+                let f0 = self.terms.load_density;
                 let (w, m) = (p.w, p.m);
                 let r =
                     (m[0].ss + 2.0 * m[2].st + m[1].tt - (nss * w.ss + ntt * w.tt + dnss * w.s + dntt * w.t) - f) / f0;
@@ -272,15 +314,16 @@ impl NetworkTrainer {
                 g.w.tt -= d * (ch[1] + nu * ch[0]);
                 g.w.st -= d * (1.0 - nu) * ch[2];
                 // Normal continuity, in units of the contact: (r²/w_scale)² |∇∇w|².
-                let k = (self.contact_radius * self.contact_radius / self.network.w_scale).powi(2) * NORMAL_WEIGHT;
+                let k = (self.terms.contact_radius * self.terms.contact_radius / self.network.w_scale).powi(2)
+                    * NORMAL_WEIGHT;
                 rep.normal += k * (w.ss * w.ss + w.tt * w.tt + 2.0 * w.st * w.st) / n_int;
                 g.w.ss += 2.0 * k * w.ss / n_int;
                 g.w.tt += 2.0 * k * w.tt / n_int;
                 g.w.st += 4.0 * k * w.st / n_int;
-                if uniform {
+                if area > 0.0 {
                     // Strain energy ½∫ [D(κ_ss² + κ_tt² + 2ν κ_ss κ_tt + 2(1−ν) κ_st²) + N_ab w_a w_b],
                     // estimated from the uniform samples (weight area / count).
-                    let a = self.sheet.size[0] * self.sheet.size[1] / n_uni / e_scale;
+                    let a = area / e_scale;
                     let (ks, kt, kst) = (w.ss, w.tt, w.st);
                     let u = 0.5 * d * (ks * ks + kt * kt + 2.0 * nu * ks * kt + 2.0 * (1.0 - nu) * kst * kst)
                         + 0.5 * (nss * w.s * w.s + ntt * w.t * w.t);
@@ -307,7 +350,7 @@ impl NetworkTrainer {
                 }
                 if free {
                     let [nss, ntt, _] = self.sheet.prestress.at(s, t);
-                    let vscale = self.load_density * self.contact_radius;
+                    let vscale = self.terms.load_density * self.terms.contact_radius;
                     let v =
                         if axis == 0 { m[0].s + 2.0 * m[2].t - nss * w.s } else { m[1].t + 2.0 * m[2].s - ntt * w.t };
                     let rv = v / vscale;
@@ -330,7 +373,12 @@ impl NetworkTrainer {
 
     /// The loss terms and gradient at a fixed set of points (for tests).
     pub fn loss_and_gradient_at(&self, points: &[[f64; 2]]) -> (f64, Vec<f64>) {
-        let samples: Vec<Sample> = points.iter().enumerate().map(|(i, &p)| Sample::Interior(p, i % 2 == 0)).collect();
+        let share = self.sheet.size[0] * self.sheet.size[1] / points.len().div_ceil(2).max(1) as f64;
+        let samples: Vec<Sample> = points
+            .iter()
+            .enumerate()
+            .map(|(i, &p)| Sample::Interior(p, if i % 2 == 0 { share } else { 0.0 }))
+            .collect();
         let (r, g) = self.batch_loss(&samples);
         (r.mechanics + r.hooke + r.normal + r.boundary + r.energy, g)
     }
