@@ -156,10 +156,14 @@ pub struct PhysicsConfig {
     /// A moving contact refreshes at most this often, seconds (a landing or lifting
     /// finger at once): a static solve costs milliseconds, a frame shows one anyway.
     pub refresh_min_interval_s: f64,
+    /// Where a refreshed load's static response comes from.
+    pub deformation: DeformationSource,
+    /// `[physics.network]`: the deformation network, with `deformation = "network"`.
+    pub network: NetworkDeformationConfig,
 }
 
 impl Default for PhysicsConfig {
-    /// 32 elements, 32 modes, refresh after 2 mm or 5 %, at most every 20 ms.
+    /// 32 elements, 32 modes, refresh after 2 mm or 5 %, at most every 20 ms, the solver.
     fn default() -> Self {
         PhysicsConfig {
             mesh: 32,
@@ -167,6 +171,51 @@ impl Default for PhysicsConfig {
             refresh_distance_m: 0.002,
             refresh_force_fraction: 0.05,
             refresh_min_interval_s: 0.02,
+            deformation: DeformationSource::Modal,
+            network: NetworkDeformationConfig::default(),
+        }
+    }
+}
+
+/// The static response of a refreshed load: the sheet solver (default), or the paper's
+/// deformation network adapted to each new load by its local incremental update. Either
+/// way the modal dynamics carry the motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DeformationSource {
+    /// The sheet solver on the physics mesh (exact for the mesh).
+    #[default]
+    Modal,
+    /// The deformation network for the contacts' normal forces (the rest of a load,
+    /// friction and tilt, still by the solver).
+    Network,
+}
+
+/// `[physics.network]`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NetworkDeformationConfig {
+    /// Training steps at start-up, for a press at the sheet's centre.
+    pub pretrain_steps: usize,
+    /// Collocation points per start-up step.
+    pub pretrain_batch: usize,
+    /// The start-up press's force, newtons …
+    pub pretrain_force_n: f64,
+    /// … and contact radius, metres.
+    pub pretrain_radius_m: f64,
+    /// `[physics.network.update]`: the budget of one local incremental update.
+    pub update: selvedge_core::network::LocalUpdate,
+}
+
+impl Default for NetworkDeformationConfig {
+    /// 1500 steps of 1024 points for a 1 N, 3 cm press; the default update budget.
+    fn default() -> Self {
+        NetworkDeformationConfig {
+            pretrain_steps: 1500,
+            pretrain_batch: 1024,
+            pretrain_force_n: 1.0,
+            pretrain_radius_m: 0.03,
+            update: selvedge_core::network::LocalUpdate::default(),
         }
     }
 }
@@ -423,6 +472,34 @@ impl StationConfig {
                 "must be within 0..=1 s",
             ));
         }
+        let n = &p.network;
+        if !(1..=100_000).contains(&n.pretrain_steps) {
+            return Err(bad("physics.network.pretrain_steps", n.pretrain_steps.to_string(), "must be 1..=100000"));
+        }
+        if !(16..=1 << 16).contains(&n.pretrain_batch) {
+            return Err(bad("physics.network.pretrain_batch", n.pretrain_batch.to_string(), "must be 16..=65536"));
+        }
+        positive("physics.network.pretrain_force_n", n.pretrain_force_n)?;
+        positive("physics.network.pretrain_radius_m", n.pretrain_radius_m)?;
+        let u = &n.update;
+        if u.steps > 10_000 {
+            return Err(bad("physics.network.update.steps", u.steps.to_string(), "must be 0..=10000"));
+        }
+        if !(16..=1 << 16).contains(&u.batch) {
+            return Err(bad("physics.network.update.batch", u.batch.to_string(), "must be 16..=65536"));
+        }
+        positive("physics.network.update.rate", u.rate)?;
+        fraction("physics.network.update.mlp_rate_fraction", u.mlp_rate_fraction)?;
+        if !(u.support_margin_m.is_finite() && u.support_margin_m >= 0.0) {
+            return Err(bad(
+                "physics.network.update.support_margin_m",
+                u.support_margin_m.to_string(),
+                "must be a finite number ≥ 0",
+            ));
+        }
+        if u.neighbours > 8 {
+            return Err(bad("physics.network.update.neighbours", u.neighbours.to_string(), "must be 0..=8"));
+        }
         let f = &self.force;
         positive("force.newtons_per_pressure", f.newtons_per_pressure)?;
         positive("force.default_force_n", f.default_force_n)?;
@@ -541,6 +618,20 @@ mod tests {
         assert!(e.contains("devices.mode"), "{e}");
         let e = parse("[imu]\nmode = \"sideways\"\n").map(|_| ()).unwrap_err().to_string();
         assert!(e.contains("sideways"), "{e}");
+        let e = parse("[physics.network.update]\nstep = 3\n").map(|_| ()).unwrap_err().to_string();
+        assert!(e.contains("step"), "{e}");
+        let e = parse("[physics.network.update]\nrate = -1.0\n").map(|_| ()).unwrap_err().to_string();
+        assert!(e.contains("physics.network.update.rate"), "{e}");
+    }
+
+    #[test]
+    fn the_network_path_is_chosen_by_one_key_and_its_budget_by_a_table() {
+        let c = parse("[physics]\ndeformation = \"network\"\n[physics.network]\npretrain_steps = 50\n[physics.network.update]\nsteps = 8\n")
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.physics.deformation, DeformationSource::Network);
+        assert_eq!((c.physics.network.pretrain_steps, c.physics.network.update.steps), (50, 8));
+        assert_eq!(c.physics.network.update.batch, selvedge_core::network::LocalUpdate::default().batch);
+        assert_eq!(StationConfig::default().physics.deformation, DeformationSource::Modal);
     }
 
     #[test]

@@ -25,6 +25,7 @@ pub mod interaction;
 pub mod latency;
 pub mod live;
 pub mod motion;
+pub mod network_deformer;
 pub mod physics_stage;
 pub mod render_stage;
 pub mod run;

@@ -9,6 +9,7 @@ use selvedge_types::{Clock, DeformationState, InputFrame, MonotonicClock, Timest
 
 use crate::interaction::{Intensity, Interaction, PickFrame, TouchRecord};
 use crate::latency::{LatencyBook, Stage};
+use crate::network_deformer::NetworkCounts;
 use crate::physics_stage::{PhysicsCounts, PhysicsStage};
 use selvedge_display::camera_rig::CameraRig;
 
@@ -116,6 +117,11 @@ impl MotionStage {
     /// What physics did.
     pub fn physics_counts(&self) -> PhysicsCounts {
         self.physics.counts()
+    }
+
+    /// What the deformation network did (`None`: the solver path).
+    pub fn network_counts(&self) -> Option<NetworkCounts> {
+        self.physics.network_counts()
     }
 }
 

@@ -2,11 +2,14 @@
 //! sends, with the quasi-static part (static correction and in-plane response) refreshed
 //! when a contact lands, lifts, moves on the fabric or changes its force by more than the
 //! configured amounts, and every press scaled down to the configured deepest static dent.
+//! The static response comes from the sheet solver, or with `deformation = "network"`
+//! from the deformation network ([`crate::network_deformer`]).
 
 use selvedge_physics::{LoadCase, PhysicsError, SheetSolver, Simulation, SimulationConfig};
 use selvedge_types::DeformationState;
 
-use crate::config::{ForceConfig, PhysicsConfig};
+use crate::config::{DeformationSource, ForceConfig, PhysicsConfig};
+use crate::network_deformer::{NetworkCounts, NetworkDeformer};
 
 /// Counts of what the stage did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
@@ -27,6 +30,7 @@ pub struct PhysicsCounts {
 #[derive(Debug)]
 pub struct PhysicsStage {
     solver: SheetSolver,
+    network: Option<NetworkDeformer>,
     sim: Simulation,
     held: LoadCase,
     asked: LoadCase,
@@ -38,11 +42,17 @@ pub struct PhysicsStage {
 }
 
 impl PhysicsStage {
-    /// The sheet of `solver` at rest, with `p.modes` modes.
+    /// The sheet of `solver` at rest, with `p.modes` modes (and the deformation network
+    /// trained, with `deformation = "network"`).
     pub fn new(solver: SheetSolver, p: PhysicsConfig, force: &ForceConfig) -> Result<Self, PhysicsError> {
         let sim = Simulation::new(&solver, &SimulationConfig { modes: p.modes, ..Default::default() })?;
+        let network = match p.deformation {
+            DeformationSource::Modal => None,
+            DeformationSource::Network => Some(NetworkDeformer::new(&solver, p.network)?),
+        };
         Ok(PhysicsStage {
             solver,
+            network,
             sim,
             held: LoadCase::default(),
             asked: LoadCase::default(),
@@ -61,6 +71,11 @@ impl PhysicsStage {
     /// What the stage did so far.
     pub fn counts(&self) -> PhysicsCounts {
         self.counts
+    }
+
+    /// What the deformation network did (`None`: the solver path).
+    pub fn network_counts(&self) -> Option<NetworkCounts> {
+        self.network.as_ref().map(NetworkDeformer::counts)
     }
 
     /// Simulated time, seconds.
@@ -118,7 +133,10 @@ impl PhysicsStage {
         }
         let asked = load.clone();
         let mut load = load.clone();
-        let mut full = self.solver.solve(&load)?;
+        let mut full = match &mut self.network {
+            None => self.solver.solve(&load)?,
+            Some(net) => net.static_response(&load, &self.solver)?,
+        };
         let points: Vec<[f64; 2]> = load.points.iter().map(|p| p.at).collect();
         let (peak, _) = full.max_abs_normal(&points);
         if peak > self.max_depth_m {
@@ -201,14 +219,16 @@ preset = "silk"
 tension_n_m = [5.0, 5.0]
 "#;
 
-    fn stage() -> PhysicsStage {
+    fn solver(mesh: usize) -> SheetSolver {
         let scene = SceneSpec::from_toml_str(SCENE, "scene.toml").unwrap_or_else(|e| panic!("{e}"));
         let library = builtin_materials().unwrap_or_else(|e| panic!("{e}"));
         let sheet = Sheet::from_scene(&scene, &library, "scene.toml").unwrap_or_else(|e| panic!("{e}"));
-        let solver = SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(12, sheet.size))
-            .unwrap_or_else(|e| panic!("{e}"));
+        SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(mesh, sheet.size)).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn stage() -> PhysicsStage {
         let p = PhysicsConfig { mesh: 12, modes: 8, ..PhysicsConfig::default() };
-        PhysicsStage::new(solver, p, &ForceConfig::default()).unwrap_or_else(|e| panic!("{e}"))
+        PhysicsStage::new(solver(12), p, &ForceConfig::default()).unwrap_or_else(|e| panic!("{e}"))
     }
 
     fn press(force: f64) -> LoadCase {
@@ -253,5 +273,74 @@ tension_n_m = [5.0, 5.0]
         assert!((2..=3).contains(&moved), "{moved} refreshes over 40 ms of motion");
         p.step(&LoadCase::default());
         assert!(p.held().points.is_empty());
+    }
+
+    /// Relative L2 difference of u_n between two displacements on a 41² grid.
+    fn relative_l2(a: &selvedge_physics::SheetDisplacement, b: &selvedge_physics::SheetDisplacement) -> f64 {
+        let [w, h] = a.mesh().size;
+        let (mut num, mut den) = (0.0, 0.0);
+        for j in 0..=40 {
+            for i in 0..=40 {
+                let (s, t) = (w * i as f64 / 40.0, h * j as f64 / 40.0);
+                let (x, y) = (a.sample(s, t)[2], b.sample(s, t)[2]);
+                num += (x - y) * (x - y);
+                den += y * y;
+            }
+        }
+        (num / den).sqrt()
+    }
+
+    #[test]
+    fn the_network_path_follows_a_moved_press_by_local_updates() {
+        use crate::config::{DeformationSource, NetworkDeformationConfig};
+        let network = NetworkDeformationConfig { pretrain_steps: 400, pretrain_batch: 512, ..Default::default() };
+        let solver = solver(16);
+        let mut net = NetworkDeformer::new(&solver, network).unwrap_or_else(|e| panic!("{e}"));
+        let press = |at: [f64; 2]| LoadCase {
+            points: vec![PointLoad { at, force: [0.0, 0.0, -1.0], radius: 0.03 }],
+            ..Default::default()
+        };
+        // Trained for the centre; a press at (0.3, 0.45) is what a visitor does next.
+        let exact = solver.solve(&press([0.3, 0.45])).unwrap_or_else(|e| panic!("{e}"));
+        let centre = solver.solve(&press([0.5, 0.7])).unwrap_or_else(|e| panic!("{e}"));
+        let trained = net.static_response(&press([0.5, 0.7]), &solver).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(net.counts().updates, 0, "the start-up press needs no update");
+        let before = relative_l2(&trained, &exact);
+        let moved = net.static_response(&press([0.3, 0.45]), &solver).unwrap_or_else(|e| panic!("{e}"));
+        let after = relative_l2(&moved, &exact);
+        eprintln!(
+            "network: start-up press {:.3}; moved press {before:.3} → {after:.3}",
+            relative_l2(&trained, &centre)
+        );
+        assert!(after < 0.4 * before && after < 0.3, "error vs solver {before:.3} → {after:.3}");
+        let c = net.counts();
+        assert_eq!(c.updates, 1);
+        assert!(c.last.entries_updated < c.last.table_entries, "{c:?}");
+        // The stage: a press refreshes through the network, the dent lands at the press.
+        let p = PhysicsConfig {
+            mesh: 16,
+            modes: 8,
+            deformation: DeformationSource::Network,
+            network,
+            ..PhysicsConfig::default()
+        };
+        let mut stage = PhysicsStage::new(solver, p, &ForceConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+        for _ in 0..50 {
+            stage.step(&press([0.3, 0.45]));
+        }
+        let state = stage.state().unwrap_or_else(|e| panic!("{e}"));
+        let f = &state.displacement;
+        let (mut best, mut at) = (0.0, [0.0, 0.0]);
+        for j in 0..f.ny() {
+            for i in 0..f.nx() {
+                let v = f.node(i, j)[2].abs();
+                if v > best {
+                    best = v;
+                    at = [f.node_s(i), f.node_t(j)];
+                }
+            }
+        }
+        assert!((at[0] - 0.3).hypot(at[1] - 0.45) < 0.1, "deepest at {at:?}");
+        assert_eq!(stage.network_counts().map(|c| c.updates), Some(1));
     }
 }

@@ -25,6 +25,7 @@ use crate::frames::{FrameStage, PeakDisplacement, PixelTotals, StationFrame};
 use crate::interaction::{Interaction, InteractionParams, TouchRecord};
 use crate::latency::{LatencyBook, LatencySummary, Percentiles, Stage};
 use crate::motion::{seconds, MotionStage};
+use crate::network_deformer::NetworkCounts;
 use crate::physics_stage::{PhysicsCounts, PhysicsStage};
 use crate::render_stage::{Backend, GpuBackend, RenderError, RenderStage};
 
@@ -152,6 +153,9 @@ pub struct StationSummary {
     pub ticks: u64,
     /// What physics did.
     pub physics: PhysicsCounts,
+    /// What the deformation network did, with `deformation = "network"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub network: Option<NetworkCounts>,
     /// What perception saw (connects, disconnects, decode errors, clock resets, …).
     pub perception: PipelineStats,
     /// What the threads of a live run had to cope with (zero in a replay).
@@ -366,6 +370,7 @@ pub(crate) fn summarise(
         camera: CameraSummary { zoom: f64::from(motion.zoom()) },
         ticks: motion.ticks(),
         physics: motion.physics_counts(),
+        network: motion.network_counts(),
         perception,
         live,
     }
