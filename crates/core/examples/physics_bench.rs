@@ -4,7 +4,7 @@
 //! of one 1 ms modal step for K = 64, and of evaluating the displacement the renderer
 //! needs per frame. Prints Markdown for docs/benchmarks.md.
 
-use selvedge_core::network::{relative_l2, NetworkConfig, NetworkTrainer, Tape};
+use selvedge_core::network::{relative_l2, LocalUpdate, NetworkConfig, NetworkTrainer, Tape};
 use selvedge_physics::{mesh_for_load, LoadCase, ModalBasis, ModalDynamics, PointLoad, Sheet, SheetMesh, SheetSolver};
 use selvedge_types::scene::{
     BoundarySpec, DisplacementField, EdgeCondition, MaterialSpec, PrestressSpec, SceneSpec, SheetSpec, SCENE_FORMAT,
@@ -249,5 +249,74 @@ fn network_section(sheet: &Sheet, clock: &MonotonicClock) {
         tr.network().parameter_count(),
         solve_s * 1e3,
         solver.equations()
+    );
+    local_update_section(sheet, &tr);
+}
+
+/// The local incremental update: a visit's sequence of loads from the trained network,
+/// each adapted with the default budget (only the entries around the change) and, for
+/// comparison, the same steps on every parameter; error against the solver and cost.
+fn local_update_section(sheet: &Sheet, trained: &NetworkTrainer) {
+    let at = |points: &[([f64; 2], f64)]| LoadCase {
+        points: points.iter().map(|&(at, f)| PointLoad { at, force: [0.0, 0.0, -f], radius: 0.03 }).collect(),
+        ..Default::default()
+    };
+    let events: [(&str, LoadCase); 4] = [
+        ("press moves to (0.3, 0.5)", at(&[([0.3, 0.5], 1.0)])),
+        ("press moves to (0.7, 1.1)", at(&[([0.7, 1.1], 1.0)])),
+        ("a second finger at (0.3, 0.4)", at(&[([0.7, 1.1], 1.0), ([0.3, 0.4], 1.0)])),
+        ("both press twice as hard", at(&[([0.7, 1.1], 2.0), ([0.3, 0.4], 2.0)])),
+    ];
+    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+    let update = LocalUpdate {
+        steps: env("LOCAL_STEPS").map_or(LocalUpdate::default().steps, |v| v as usize),
+        rate: env("LOCAL_RATE").unwrap_or(LocalUpdate::default().rate),
+        ..LocalUpdate::default()
+    };
+    let everything = LocalUpdate { support_margin_m: 10.0, ..update };
+    let copy = |from: &NetworkTrainer| {
+        let mut t = NetworkTrainer::new(sheet.clone(), from.load().clone(), NetworkConfig::default(), 0)
+            .unwrap_or_else(|e| panic!("{e}"));
+        *t.network_mut() = from.network().clone();
+        t
+    };
+    let mut local = copy(trained);
+    let mut full = copy(trained);
+    println!(
+        "\n#### Local incremental update (default budget: {} steps of {} points, Ω_p = contacts + {} cm, MLP at {}×)\n",
+        update.steps,
+        update.batch,
+        update.support_margin_m * 100.0,
+        update.mlp_rate_fraction
+    );
+    println!("| event | error before | after local update | grid entries updated | cost | same steps, every parameter | cost |");
+    println!("|---|---|---|---|---|---|---|");
+    let (mut cost_local, mut cost_full) = (0.0, 0.0);
+    for (name, load) in events {
+        let solver = SheetSolver::new(sheet.clone(), mesh_for_load(sheet, 48, &load)).unwrap_or_else(|e| panic!("{e}"));
+        let reference = solver.solve(&load).unwrap_or_else(|e| panic!("{e}"));
+        let error = |t: &NetworkTrainer| relative_l2(t.network(), |s, t| reference.sample(s, t)[2], sheet.size, 60);
+        let before = error(&local);
+        let rl = local.local_update(load.clone(), &update).unwrap_or_else(|e| panic!("{e}"));
+        let rf = full.local_update(load, &everything).unwrap_or_else(|e| panic!("{e}"));
+        cost_local += rl.seconds;
+        cost_full += rf.seconds;
+        println!(
+            "| {name} | {:.1} % | {:.1} % | {} of {} ({:.0} %) | {:.0} ms | {:.1} % | {:.0} ms |",
+            100.0 * before,
+            100.0 * error(&local),
+            rl.entries_updated,
+            rl.table_entries,
+            100.0 * rl.entries_updated as f64 / rl.table_entries as f64,
+            rl.seconds * 1e3,
+            100.0 * error(&full),
+            rf.seconds * 1e3
+        );
+    }
+    println!(
+        "\nMean cost per update: local {:.0} ms, every parameter {:.0} ms ({} worker threads).",
+        cost_local / 4.0 * 1e3,
+        cost_full / 4.0 * 1e3,
+        rayon::current_num_threads()
     );
 }

@@ -165,6 +165,23 @@ fn a_recorded_press_dents_the_fabric_under_the_finger_and_replays_bit_for_bit() 
     let off = distance(want, &peak["at_material_m"]);
     assert!(off < 0.02, "deepest point {peak} is {off} m from the press at {want:?}");
 
+    // The network path: the same press through the deformation network (trained at
+    // start-up, one local update when the finger lands) dents the fabric under it too.
+    let config = dir.path().join("network.toml");
+    std::fs::write(
+        &config,
+        "[physics]\ndeformation = \"network\"\n[physics.network]\npretrain_steps = 150\npretrain_batch = 256\n\
+         [physics.network.update]\nsteps = 16\n",
+    )
+    .expect("config");
+    let net = station(&model, &scene, "24", &[&press], &["--config", s(&config)]);
+    let updates = net["network"]["updates"].as_u64().expect("network.updates");
+    assert!(updates >= 1, "{}", net["network"]);
+    let peak = &net["peak_displacement"];
+    assert!(peak["u_n_m"].as_f64().is_some_and(|u| u < -0.003), "network path: {peak}");
+    let off = distance(want, &peak["at_material_m"]);
+    assert!(off < 0.05, "network path: deepest point {peak} is {off} m from the press at {want:?}");
+
     // The bundled visit: the pinch zooms by its factor (radius 0.1 → 0.2: 2×), its fingers
     // press nothing, and the press and the drag land on the fabric.
     let visit = station(&model, &scene, "24", &[&fixture("press-drag-pinch.hid")], &[]);

@@ -35,9 +35,9 @@ pub struct LocalUpdate {
 }
 
 impl Default for LocalUpdate {
-    /// 64 steps of 384 points from 1e-2 (MLP 1e-3), Ω_p = contact + 10 cm, one neighbour.
+    /// 64 steps of 384 points from 0.03 (MLP 0.003), Ω_p = contact + 10 cm, one neighbour.
     fn default() -> Self {
-        LocalUpdate { steps: 64, batch: 384, rate: 1e-2, mlp_rate_fraction: 0.1, support_margin_m: 0.10, neighbours: 1 }
+        LocalUpdate { steps: 64, batch: 384, rate: 0.03, mlp_rate_fraction: 0.1, support_margin_m: 0.10, neighbours: 1 }
     }
 }
 
@@ -128,6 +128,41 @@ pub struct LocalUpdateReport {
     pub loss_after: f64,
     /// Wall time of the update, seconds.
     pub seconds: f64,
+    /// When the new load was k times the old one: k (the outputs were scaled, no step
+    /// was needed); 0 otherwise.
+    pub scaled: f64,
+}
+
+/// k when `to` is k times `from` (same contacts at the same places and radii, every force,
+/// the pressure and the gravity change scaled by one finite k ≠ 0, 1).
+fn proportion(from: &LoadCase, to: &LoadCase) -> Option<f64> {
+    if from.points.len() != to.points.len() {
+        return None;
+    }
+    let pairs = from
+        .points
+        .iter()
+        .zip(&to.points)
+        .flat_map(|(a, b)| a.force.into_iter().zip(b.force))
+        .chain([(from.pressure, to.pressure)])
+        .chain(from.gravity_change.into_iter().zip(to.gravity_change));
+    let placed = from.points.iter().zip(&to.points).all(|(a, b)| a.at == b.at && a.radius == b.radius);
+    let mut k = None;
+    for (a, b) in pairs {
+        match (a == 0.0, b == 0.0) {
+            (true, true) => continue,
+            (true, false) | (false, true) => return None,
+            (false, false) => {
+                let r = b / a;
+                match k {
+                    None => k = Some(r),
+                    Some(k0) if (r - k0).abs() <= 1e-12 * k0.abs() => {}
+                    Some(_) => return None,
+                }
+            }
+        }
+    }
+    k.filter(|k: &f64| placed && k.is_finite() && *k != 0.0 && *k != 1.0)
 }
 
 impl NetworkTrainer {
@@ -141,10 +176,19 @@ impl NetworkTrainer {
             return Err(PhysicsError::Unsupported("local update: rate must be positive and finite".into()));
         }
         let support = LoadSupport::of_change(self.load(), &load, update.support_margin_m, self.sheet.size);
+        let scale = proportion(self.load(), &load);
         self.set_load(load)?;
         let table = self.network.encoding.table_len;
         let mlp = self.network.parameter_count() - table;
         let mut report = LocalUpdateReport { table_entries: table, mlp_parameters: mlp, ..Default::default() };
+        if let Some(k) = scale.filter(|_| !support.is_empty()) {
+            // Linear theory: k times the load is k times the response, w and M alike;
+            // the output layer scaled by k gives it exactly, at no cost.
+            self.network.scale_outputs(k);
+            report.scaled = k;
+            report.seconds = clock.now().seconds_since(started);
+            return Ok(report);
+        }
         if support.is_empty() || update.steps == 0 {
             report.seconds = clock.now().seconds_since(started);
             return Ok(report);

@@ -288,6 +288,16 @@ impl DeformationNetwork {
         SheetDisplacement::from_nodal(mesh.clone(), [zero.clone(), zero, u_n])
     }
 
+    /// Multiplies every output (w and the moments) by `k`: the network of k times the
+    /// load, by linearity.
+    pub fn scale_outputs(&mut self, k: f64) {
+        let h = self.config.hidden;
+        let v_off = self.encoding.table_len + h * self.inputs() + h;
+        for p in &mut self.params[v_off..] {
+            *p *= k;
+        }
+    }
+
     /// Parameters (read-only).
     pub fn params(&self) -> &[f64] {
         &self.params

@@ -139,10 +139,11 @@ fn a_local_update_follows_a_moved_touch_and_leaves_the_rest_of_the_grid_alone() 
         NetworkTrainer::new(sheet.clone(), touch(), NetworkConfig::default(), 1).unwrap_or_else(|e| panic!("{e}"));
     tr.set_batch(512);
     tr.train(600, 1e-2);
-    let moved = LoadCase {
-        points: vec![PointLoad { at: [0.6, 0.75], force: [0.0, 0.0, 1.0], radius: 0.05 }],
+    let moved_by = |f: f64| LoadCase {
+        points: vec![PointLoad { at: [0.6, 0.75], force: [0.0, 0.0, f], radius: 0.05 }],
         ..Default::default()
     };
+    let moved = moved_by(1.0);
     let reference = solver.solve(&moved).unwrap_or_else(|e| panic!("{e}"));
     let error = |tr: &NetworkTrainer| relative_l2(tr.network(), |s, t| reference.sample(s, t)[2], sheet.size, 40);
     let before = error(&tr);
@@ -167,5 +168,15 @@ fn a_local_update_follows_a_moved_touch_and_leaves_the_rest_of_the_grid_alone() 
     let now = tr.network().params().to_vec();
     let again = tr.local_update(moved, &update).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((again.steps, tr.network().params() == now.as_slice()), (0, true));
+    // Twice the force: the outputs scaled, exactly twice the field, no step.
+    let mut doubled = moved_by(2.0);
+    let w = |tr: &NetworkTrainer| tr.network().clone().displacement(0.5, 0.5, &mut Tape::default());
+    let w1 = w(&tr);
+    let twice = tr.local_update(doubled.clone(), &update).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((twice.steps, twice.scaled), (0, 2.0), "{twice:?}");
+    assert!((w(&tr) - 2.0 * w1).abs() <= 1e-12 * w1.abs(), "{} vs {}", w(&tr), 2.0 * w1);
+    // Twice at one place only is not proportional: it trains.
+    doubled.points.push(PointLoad { at: [0.2, 0.2], force: [0.0, 0.0, 1.0], radius: 0.05 });
+    assert_eq!(tr.local_update(doubled, &update).map(|r| r.scaled).unwrap_or(-1.0), 0.0);
     eprintln!("local update: error {before:.3} → {after:.3}, {rep:?}");
 }
