@@ -106,6 +106,8 @@ impl StationSetup {
             return Err(DeformError::MissingScene(scene_path).into());
         }
         let (scene, rest) = RestSheet::from_scene_file(&scene_path)?;
+        // The band that moves with the fabric holds all of the model's density there.
+        let (rest, _) = model.fit_band(&rest);
         let physics = |source| StationError::Physics { scene: scene_path.clone(), source };
         let library = builtin_materials().map_err(|e| physics(PhysicsError::Scene(e)))?;
         let sheet = Sheet::from_scene(&scene, &library, &scene_path.display().to_string()).map_err(physics)?;

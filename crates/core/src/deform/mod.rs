@@ -8,6 +8,8 @@
 //!   reported), then reads c off the normal coordinate; the residual is ≤ 1e-6 of the
 //!   sheet size. The rest band the fabric left is empty; everything else maps by the
 //!   identity. F = I + ∇u gives view directions (Rᵀ d, R from F = R S) and normals (F⁻ᵀ).
+//! - [`band`]: the band measured from the trained density (all of the sheet's opacity
+//!   moves with it), widening a declared band that cuts density off.
 //! - [`rest_sheet`]: the sheet at rest, its frame, and the slope bounds that say whether
 //!   the in-plane solve is a contraction.
 //! - [`polar`]: a robust 3×3 polar decomposition (R orthonormal with det +1 for every
@@ -21,12 +23,14 @@
 //! the static renderer in [`crate::render`]. Volume rendering keeps the world step δ: the
 //! band's thickness along n̂ is preserved by the map, so an opaque sheet stays opaque.
 
+pub mod band;
 pub mod canonical_map;
 pub mod pick;
 pub mod polar;
 pub mod rest_sheet;
 pub mod sampler;
 
+pub use band::{fit_band, measure_band, BandMeasurement, BandOptions};
 pub use canonical_map::{FabricPoint, SampleMap, SheetDeformation, RESIDUAL_TOLERANCE};
 pub use pick::SheetHit;
 pub use polar::{polar_decomposition, Polar};

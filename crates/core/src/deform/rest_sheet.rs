@@ -240,6 +240,17 @@ impl RestSheet {
         Ok((rest, field))
     }
 
+    /// The same rest sheet with band half-thickness `band_m` (e.g. measured from the
+    /// trained density, [`super::band::fit_band`]); a non-positive or non-finite band
+    /// keeps the current one.
+    pub fn with_band(&self, band_m: f64) -> RestSheet {
+        let mut out = self.clone();
+        if band_m.is_finite() && band_m > 0.0 {
+            out.sheet.band_m = band_m;
+        }
+        out
+    }
+
     /// The sheet geometry.
     pub fn sheet(&self) -> &SheetSpec {
         &self.sheet

@@ -312,3 +312,64 @@ fn pressed_render_differs_where_pressed_and_is_finite() {
     let state = DeformationState::new(Timestamp(1), bad);
     assert!(model.render_state(&cam, &rest, &state, &opts).is_err());
 }
+
+/// A soft sheet: σ = 300 exp(−½ (c / 1 cm)²) at distance c from the rest surface of `rest`
+/// (flat here, facing +z), and a wall 8–9 cm behind it that is not the fabric.
+fn soft_sheet_density(points: &[Vec3]) -> Vec<f32> {
+    points
+        .iter()
+        .map(|p| {
+            let inside = (-0.5..=0.5).contains(&p.x) && (-0.7..=0.7).contains(&p.y);
+            let e = p.z / 0.01;
+            let sheet = if inside { 300.0 * (-0.5 * e * e).exp() } else { 0.0 };
+            let wall = if (-0.09..=-0.08).contains(&p.z) { 500.0 } else { 0.0 };
+            sheet + wall
+        })
+        .collect()
+}
+
+#[test]
+fn the_band_is_measured_from_the_density_and_stops_at_empty_space() {
+    let rest = RestSheet::new(&sheet(), None).unwrap_or_else(|e| panic!("{e}"));
+    let m = measure_band(&soft_sheet_density, &rest, BandOptions::default());
+    // Analytic: the tails beyond ±b hold 7.52·erfc(b / (√2 cm)) of optical depth; ≤ 1e-3
+    // at b = 3.8 cm. The wall behind the gap is not counted.
+    assert!((m.measured_m - 0.038).abs() <= 0.002, "{m:?}");
+    assert_eq!((m.cut_regions(), m.region_m.len(), m.at_reach), (64, 64, 0), "{m:?}");
+    assert_eq!(m.band_m(), m.measured_m);
+    // A declared band that holds the density is kept.
+    let wide = rest.with_band(0.05);
+    let (fitted, m) = fit_band(&soft_sheet_density, &wide, BandOptions::default());
+    assert_eq!((fitted.sheet().band_m, m.cut_regions()), (0.05, 0));
+    // Empty space, NaN density: no band beyond the declared one, no panic.
+    let m = measure_band(&|p: &[Vec3]| vec![f32::NAN; p.len()], &rest, BandOptions::default());
+    assert_eq!((m.measured_m, m.band_m()), (0.0, 0.02));
+}
+
+#[test]
+fn a_deep_press_leaves_no_density_behind_with_the_measured_band() {
+    // A ray straight through a 6 cm press: what it accumulates in front of the dented
+    // sheet (world z > −2 cm, where the sheet's own density is below 3e-4 optical depth)
+    // is the ghost of the rest pose left outside the band.
+    let declared = RestSheet::new(&sheet(), None).unwrap_or_else(|e| panic!("{e}"));
+    let (measured, _) = fit_band(&soft_sheet_density, &declared, BandOptions::default());
+    let u = press(&sheet(), 0.06);
+    let ghost = |rest: &RestSheet| {
+        let map = rest.deform(&u, "press").unwrap_or_else(|e| panic!("{e}"));
+        let mut grid = OccupancyGrid::new(scene_box(), 64);
+        grid.fill(true);
+        let sampler = DeformedSampler::new(&map, &grid);
+        let ray = Ray { origin: Vec3::new(0.0, 0.0, 1.0), dir: Vec3::new(0.0, 0.0, -1.0) };
+        let (mut out, mut gradients) = (Vec::new(), Vec::new());
+        let mut stats = MapStats::default();
+        let step = 0.001;
+        sampler.march(&ray, MarchParams { step, max_samples: 5000 }, 0.5, &mut out, &mut gradients, &mut stats);
+        let front: Vec<Vec3> = out.iter().filter(|s| 1.0 - s.t > -0.02).map(|s| s.position).collect();
+        let tau: f64 = soft_sheet_density(&front).iter().map(|&s| f64::from(s) * step as f64).sum();
+        1.0 - (-tau).exp()
+    };
+    let (cut, kept) = (ghost(&declared), ghost(&measured));
+    assert!(cut > 0.1, "the declared 2 cm band should leave a visible ghost: opacity {cut}");
+    assert!(kept < 1e-2, "opacity {kept} left at the vacated rest position (floor 1e-2)");
+    eprintln!("ghost opacity in front of a 6 cm dent: declared band {cut:.3}, measured band {kept:.2e}");
+}

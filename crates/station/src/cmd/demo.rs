@@ -176,7 +176,10 @@ fn render(model: &NerfModel, data: &Path, split: &str, out: &Path, displacement:
         .with_context(|| format!("loading cameras of split {split:?} of {}", data.display()))?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let deformation = match displacement {
-        Some(p) => Some((RestSheet::with_field(data, p)?, p.display().to_string())),
+        Some(p) => {
+            let (rest, field) = RestSheet::with_field(data, p)?;
+            Some(((model.fit_band(&rest).0, field), p.display().to_string()))
+        }
         None => None,
     };
     let map = match &deformation {

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
-use selvedge_core::deform::{MapStats, RestSheet};
+use selvedge_core::deform::{BandMeasurement, MapStats, RestSheet};
 use selvedge_core::render::RenderOptions;
 use selvedge_display::headless::{render_split, GpuViews};
 use selvedge_types::{Clock, MonotonicClock};
@@ -59,6 +59,9 @@ pub struct DeformedSummary {
     pub setup_seconds: f64,
     /// Sample tallies over all views (the CPU renderer counts them; zero on the GPU).
     pub samples: MapStats,
+    /// The band the fabric moved with: the declared one, or the one measured from the
+    /// model's density when that is wider.
+    pub band: BandMeasurement,
 }
 
 /// What a render run did.
@@ -81,7 +84,10 @@ pub struct RenderSummary {
 pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     let model = checkpoint::load(&a.model)?;
     let deformation = match &a.displacement {
-        Some(p) => Some((p.clone(), RestSheet::with_field(&a.data, p)?)),
+        Some(p) => {
+            let (rest, field) = RestSheet::with_field(&a.data, p)?;
+            Some((p.clone(), (model.fit_band(&rest), field)))
+        }
         None => None,
     };
     let cams = Dataset::load_cameras_only(&a.data, &a.split)
@@ -91,10 +97,10 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     let opts = RenderOptions::default();
     let setup_start = clock.now();
     let map = match &deformation {
-        Some((p, (rest, field))) => Some((p, rest.deform(field, &p.display().to_string())?)),
+        Some((p, ((rest, band), field))) => Some((p, rest.deform(field, &p.display().to_string())?, band)),
         None => None,
     };
-    let sampler = map.as_ref().map(|(_, m)| model.deformed_sampler(m));
+    let sampler = map.as_ref().map(|(_, m, _)| model.deformed_sampler(m));
     let gpu = if a.gpu {
         match selvedge_display::gpu::GpuContext::new() {
             Ok(ctx) => {
@@ -129,7 +135,7 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     })?;
     printed?;
     let deformed = match (&map, &sampler) {
-        (Some((p, m)), Some(s)) => Some(DeformedSummary {
+        (Some((p, m, band)), Some(s)) => Some(DeformedSummary {
             field: (*p).clone(),
             max_abs_u_m: m.max_abs_displacement(),
             in_plane_lipschitz_bound: m.convergence().lipschitz_bound,
@@ -137,6 +143,7 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
             mapped_cells: s.marked_cells(),
             setup_seconds,
             samples: done.map_stats,
+            band: (*band).clone(),
         }),
         _ => None,
     };

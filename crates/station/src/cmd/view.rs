@@ -94,7 +94,10 @@ pub fn run(a: ViewArgs) -> Result<()> {
         motion: Motion { orbit_deg: a.orbit, zoom: a.zoom },
     };
     let deformation = match &a.displacement {
-        Some(p) => Some((p.display().to_string(), selvedge_core::deform::RestSheet::with_field(&a.data, p)?)),
+        Some(p) => {
+            let (rest, field) = selvedge_core::deform::RestSheet::with_field(&a.data, p)?;
+            Some((p.display().to_string(), (model.fit_band(&rest).0, field)))
+        }
         None => None,
     };
     let map = match &deformation {
