@@ -5,6 +5,11 @@
 //! ghost of the rest texture at the bottom of a dent. [`measure_band`] finds the band
 //! region by region; [`fit_band`] widens a rest sheet's band to it and warns when the
 //! declared band cuts density off.
+//!
+//! Behind an opaque sheet a trained field is unconstrained (no ray reaches it) and
+//! usually stays dense: a press pushes the fabric into that space, and whatever of it the
+//! band leaves at rest ends up in front of the dent. So the band is measured on both
+//! sides, up to `reach_m` (10 cm by default, beyond the station's deepest press of 8 cm).
 
 use glam::{DVec3, Vec3};
 
@@ -151,10 +156,16 @@ fn column_band(sigma: &[f32], n: usize, step: f64, tau_max: f64, gap: usize) -> 
 }
 
 impl crate::NerfModel {
-    /// `rest` with its band widened to what this model's density holds
-    /// ([`fit_band`] with the default options), and the measurement.
+    /// `rest` with its band widened to what this model shows ([`fit_band`] with the
+    /// default options), and the measurement. Only density in occupied cells counts: the
+    /// renderers never evaluate the rest (under deformation too, the occupancy grid is
+    /// looked up at the canonical point), so faint haze the grid culls leaves no ghost.
     pub fn fit_band(&self, rest: &RestSheet) -> (RestSheet, BandMeasurement) {
-        fit_band(&|p: &[Vec3]| self.density_at(p), rest, BandOptions::default())
+        let shown = |points: &[Vec3]| -> Vec<f32> {
+            let sigma = self.density_at(points);
+            points.iter().zip(sigma).map(|(p, s)| if self.occupancy.is_occupied(*p) { s } else { 0.0 }).collect()
+        };
+        fit_band(&shown, rest, BandOptions::default())
     }
 }
 
@@ -185,8 +196,12 @@ pub fn fit_band(
         tracing::warn!(
             regions = m.at_reach,
             reach_m = opts.reach_m,
-            "the sheet's density reaches the band measurement's reach in {} regions",
-            m.at_reach
+            "trained density continues {:.2} m from the rest surface in {} of {} regions (usually the unobserved \
+             space behind an opaque sheet, which a NeRF leaves filled): the band stops there, so a press deeper \
+             than that can show it",
+            opts.reach_m,
+            m.at_reach,
+            m.region_m.len()
         );
     }
     (rest.with_band(m.band_m()), m)
