@@ -30,6 +30,18 @@ pub fn print_eval(report: &selvedge_core::metrics::EvalReport) {
     println!("mean over {} views: PSNR {:.2} dB, SSIM {:.4}", report.views.len(), report.psnr_db, report.ssim);
 }
 
+/// Prints a moved-region report's summary line.
+pub fn print_moved(report: &selvedge_core::metrics::MovedReport) {
+    match report.psnr_db {
+        Some(p) => println!(
+            "moved region (ground truth changed by > {}): {:.1} % of the pixels, PSNR {p:.2} dB",
+            report.threshold,
+            100.0 * report.moved_fraction
+        ),
+        None => println!("moved region: no pixel's ground truth changed by more than {}", report.threshold),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

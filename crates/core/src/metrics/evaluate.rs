@@ -101,6 +101,16 @@ pub enum EvalError {
         /// The folder.
         dir: PathBuf,
     },
+    /// A deformed view has no rest view of the same name to find its moved region with.
+    #[error("view '{name}' has no view of the same name in split '{split}' of {} (the rest views of the same cameras)", dir.display())]
+    NoRestView {
+        /// The view.
+        name: String,
+        /// The rest split.
+        split: String,
+        /// Its dataset folder.
+        dir: PathBuf,
+    },
     /// A metric failed on a view (e.g. the image is smaller than the SSIM window).
     #[error("view '{name}': {source}")]
     Metric {

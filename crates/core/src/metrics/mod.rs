@@ -9,8 +9,10 @@
 use rayon::prelude::*;
 
 pub mod evaluate;
+pub mod moved;
 
 pub use evaluate::{evaluate_folders, evaluate_split, score_images, EvalError, EvalReport, ViewScore};
+pub use moved::{evaluate_moved, moved_mask, psnr_masked, MovedReport, MovedView, MOVED_THRESHOLD};
 
 /// Side of the SSIM window in pixels; images must be at least this wide and high.
 pub const SSIM_WINDOW: usize = 11;

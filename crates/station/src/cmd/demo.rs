@@ -7,14 +7,14 @@
 //! in the output folder and reused by the next run with the same settings (`--fresh`
 //! rebuilds them); `--window` shows the station in a window as it runs.
 
-use crate::output::{print_eval, print_json};
+use crate::output::{print_eval, print_json, print_moved};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::deform::RestSheet;
-use selvedge_core::metrics::{evaluate_split, EvalReport};
+use selvedge_core::metrics::{evaluate_moved, evaluate_split, EvalReport, MOVED_THRESHOLD};
 use selvedge_core::render::RenderOptions;
 use selvedge_core::train::{train_within, Budget, TrainEvent, TrainOutcome, Trainer, TrainingSetup};
 use selvedge_core::{NerfModel, TrainConfig};
@@ -250,6 +250,11 @@ pub fn run(a: DemoArgs) -> Result<()> {
     eprintln!("[6/7] rendering the pressed tapestry (--displacement) and scoring it against the pressed ground truth");
     render(&trained_model, &pressed, "deformed_test", &pressed_pred, Some(&press))?;
     let deformed = score(&pressed, "deformed_test", &pressed_pred)?;
+    let moved = {
+        let (d, r) = (Dataset::load(&pressed, "deformed_test")?, Dataset::load(&pressed, "test")?);
+        evaluate_moved(&d, &r, &pressed_pred, [1.0; 3], MOVED_THRESHOLD)?
+    };
+    print_moved(&moved);
     let frames = a.out.join("station");
     let visit = [a.recordings.join("press-drag-pinch.hid"), a.recordings.join("tilt.serial")];
     if let Some(missing) = visit.iter().find(|p| !p.is_file()) {
@@ -281,7 +286,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
             "train_steps": trained.train_steps,
             "train_seconds": trained.train_seconds,
             "test": {"psnr_db": test.psnr_db, "ssim": test.ssim},
-            "pressed": {"psnr_db": deformed.psnr_db, "ssim": deformed.ssim},
+            "pressed": {"psnr_db": deformed.psnr_db, "ssim": deformed.ssim,
+                "moved_psnr_db": moved.psnr_db, "moved_fraction": moved.moved_fraction},
             "station": {"frames": summary.frames, "fps": summary.fps,
                 "end_to_end_ms": {"mean": e.mean, "p50": e.p50, "p99": e.p99},
                 "touches": summary.touches.len(), "frames_sha256": summary.frames_sha256},

@@ -1,11 +1,11 @@
 //! `selvedge eval`: PSNR and SSIM of rendered views against a split's images, or of two
 //! folders of same-named PNGs.
 
-use crate::output::{parse_background, print_eval, print_json};
+use crate::output::{parse_background, print_eval, print_json, print_moved};
 use anyhow::{Context, Result};
 use clap::Args;
 use selvedge_core::dataset::Dataset;
-use selvedge_core::metrics::{evaluate_folders, evaluate_split, EvalReport};
+use selvedge_core::metrics::{evaluate_folders, evaluate_moved, evaluate_split, EvalReport, MOVED_THRESHOLD};
 use std::path::PathBuf;
 
 /// Arguments of `selvedge eval`.
@@ -31,24 +31,42 @@ pub struct EvalArgs {
     /// Print the report as one JSON document.
     #[arg(long)]
     pub json: bool,
+    /// With --data: also score the moved region, the pixels whose ground truth differs
+    /// from this split's view of the same name (the same cameras at rest) by more than
+    /// 0.02; the JSON gains a "moved" object.
+    #[arg(long, value_name = "REST_SPLIT", requires = "data")]
+    pub moved_against: Option<String>,
 }
 
 /// Runs the command and returns the report.
 pub fn run(a: EvalArgs) -> Result<EvalReport> {
     let bg = parse_background(&a.background)?;
+    let mut moved = None;
     let report = match (&a.data, &a.gt) {
         (Some(dir), _) => {
             let data = Dataset::load(dir, &a.split)
                 .with_context(|| format!("loading split {:?} of {}", a.split, dir.display()))?;
+            if let Some(rest) = &a.moved_against {
+                let rest = Dataset::load(dir, rest)
+                    .with_context(|| format!("loading the rest split {rest:?} of {}", dir.display()))?;
+                moved = Some(evaluate_moved(&data, &rest, &a.pred, bg, MOVED_THRESHOLD)?);
+            }
             evaluate_split(&data, &a.pred, bg)?
         }
         (None, Some(gt)) => evaluate_folders(gt, &a.pred, bg)?,
         (None, None) => anyhow::bail!("give --data DIR (a dataset split) or --gt DIR (a folder of PNGs)"),
     };
     if a.json {
-        print_json(&report)?;
+        let mut v = serde_json::to_value(&report)?;
+        if let (Some(m), Some(obj)) = (&moved, v.as_object_mut()) {
+            obj.insert("moved".into(), serde_json::to_value(m)?);
+        }
+        print_json(&v)?;
     } else {
         print_eval(&report);
+        if let Some(m) = &moved {
+            print_moved(m);
+        }
     }
     Ok(report)
 }
