@@ -58,7 +58,13 @@ fn init_tracing(trace: Option<&std::path::Path>) -> Option<tracing_chrome::Flush
     use tracing_subscriber::Layer;
     let log = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
-        .with_filter(tracing_subscriber::EnvFilter::from_env("SELVEDGE_LOG"));
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        // Warnings (a declared band that cuts density off, a lost device, a refused load)
+        // are shown unless SELVEDGE_LOG says otherwise.
+        .with_filter(
+            tracing_subscriber::EnvFilter::try_from_env("SELVEDGE_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        );
     let (chrome, guard) = match trace {
         Some(path) => {
             let (layer, guard) = tracing_chrome::ChromeLayerBuilder::new().file(path).include_args(true).build();
