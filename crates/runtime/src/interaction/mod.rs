@@ -331,20 +331,10 @@ impl Interaction {
 mod tests {
     use super::*;
     use glam::Vec3;
-    use selvedge_types::scene::SheetSpec;
     use selvedge_types::Timestamp;
 
     fn interaction() -> Interaction {
-        let sheet = SheetSpec {
-            width_m: 1.0,
-            height_m: 1.4,
-            origin_m: [-0.5, -0.7, 0.0],
-            s_axis: [1.0, 0.0, 0.0],
-            t_axis: [0.0, 1.0, 0.0],
-            band_m: 0.02,
-            rest_offset: None,
-        };
-        let rest = RestSheet::new(&sheet, None).unwrap_or_else(|e| panic!("{e}"));
+        let rest = picker::tests::rest();
         let p = InteractionParams {
             force: ForceConfig::default(),
             camera: CameraConfig::default(),

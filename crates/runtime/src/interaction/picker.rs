@@ -92,11 +92,13 @@ pub fn screen_axes(camera: &Camera) -> (DVec3, DVec3) {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use selvedge_types::scene::{DisplacementField, SheetSpec};
 
-    fn rest() -> RestSheet {
+    /// The demo tapestry's flat rest sheet (1.0 × 1.4 m, facing +z), for the tests here
+    /// and in the interaction stage.
+    pub(crate) fn rest() -> RestSheet {
         let sheet = SheetSpec {
             width_m: 1.0,
             height_m: 1.4,
