@@ -3,6 +3,7 @@
 //! all of it, so a wrong, truncated or foreign file is refused with a message, never
 //! half-loaded.
 
+use crate::appearance::{Appearance, SheetLighting, SH2_COEFFS};
 use crate::config::ModelConfig;
 use crate::field::NerfField;
 use crate::model::NerfModel;
@@ -13,6 +14,9 @@ use safetensors::SafeTensors;
 use selvedge_types::camera::Aabb;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+
+/// The tensor of a `lit` model's lighting: SH2 coefficients × (r, g, b).
+pub const LIGHTING_TENSOR: &str = "lighting.sh2";
 
 /// The `format` metadata value this version writes and reads.
 pub const FORMAT: &str = "selvedge-nerf/1";
@@ -77,7 +81,13 @@ pub fn to_bytes(model: &NerfModel, extra: &[(String, String)]) -> Result<Vec<u8>
     ));
     let bits: Vec<u8> = occ.bits().iter().flat_map(|w| w.to_le_bytes()).collect();
     tensors.push(("occupancy.bits".into(), Dtype::U8, vec![bits.len()], bits));
+    if let Some(l) = &model.lighting {
+        let flat: Vec<f32> = l.coefficients.iter().flatten().copied().collect();
+        tensors.push((LIGHTING_TENSOR.into(), Dtype::F32, vec![SH2_COEFFS, 3], f32_bytes(&flat)));
+    }
     let mut meta = HashMap::new();
+    let appearance = if model.lighting.is_some() { Appearance::Lit } else { Appearance::Radiance };
+    meta.insert("appearance".to_string(), appearance.name().to_string());
     meta.insert("format".to_string(), FORMAT.to_string());
     meta.insert("model_config".to_string(), serde_json::to_string(&model.config).map_err(|e| e.to_string())?);
     meta.insert(
@@ -185,7 +195,27 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<NerfModel, CheckpointErro
     }
     occ = OccupancyGrid::from_parts(aabb, config.occupancy_resolution, density, words)
         .ok_or_else(|| content("occupancy tensors do not match the grid of the model config".into()))?;
-    Ok(NerfModel::from_parts(config, aabb, field, occ))
+    let mut model = NerfModel::from_parts(config, aabb, field, occ);
+    // Checkpoints before the lit appearance have neither the key nor the tensor.
+    let lit = match md.get("appearance").map(String::as_str) {
+        None | Some("radiance") => false,
+        Some("lit") => true,
+        Some(other) => {
+            return Err(content(format!(
+                "metadata appearance is {other:?}; this program reads \"lit\" or \"radiance\""
+            )))
+        }
+    };
+    if lit {
+        let mut flat = [0f32; SH2_COEFFS * 3];
+        read_f32(LIGHTING_TENSOR, &mut flat)?;
+        let mut coefficients = [[0f32; 3]; SH2_COEFFS];
+        for (k, row) in coefficients.iter_mut().enumerate() {
+            row.copy_from_slice(&flat[3 * k..3 * k + 3]);
+        }
+        model.lighting = Some(SheetLighting { coefficients });
+    }
+    Ok(model)
 }
 
 /// Rejects configurations that cannot describe a real model (guards allocation sizes too).
@@ -251,6 +281,30 @@ mod tests {
         let b = l.render_view(&cam, &RenderOptions::default());
         assert_eq!(a.rgba, b.rgba);
         assert_eq!(metadata(&p).expect("meta").get("note").map(String::as_str), Some("test"));
+    }
+
+    #[test]
+    fn the_lighting_of_a_lit_model_round_trips_and_a_bad_one_is_refused() {
+        let mut m = tiny();
+        let bytes = to_bytes(&m, &[]).expect("bytes");
+        assert!(from_bytes(&bytes, Path::new("r.safetensors")).expect("radiance").lighting.is_none());
+        let mut l = SheetLighting::uniform([0.4, 0.5, 0.6]);
+        l.coefficients[3] = [-0.1, 0.2, -0.3];
+        m.lighting = Some(l);
+        let bytes = to_bytes(&m, &[]).expect("bytes");
+        assert_eq!(from_bytes(&bytes, Path::new("l.safetensors")).expect("lit").lighting, Some(l));
+        // A lit checkpoint without its tensor, or with a non-finite one, is refused.
+        m.lighting = Some(SheetLighting { coefficients: [[f32::NAN; 3]; SH2_COEFFS] });
+        let bytes = to_bytes(&m, &[]).expect("bytes");
+        let err = from_bytes(&bytes, Path::new("n.safetensors")).expect_err("nan");
+        assert!(err.to_string().contains(LIGHTING_TENSOR), "{err}");
+        m.lighting = None;
+        let bytes = to_bytes(&m, &[("appearance".into(), "lit".into())]).expect("bytes");
+        let err = from_bytes(&bytes, Path::new("m.safetensors")).expect_err("missing");
+        assert!(err.to_string().contains("missing"), "{err}");
+        let bytes = to_bytes(&m, &[("appearance".into(), "glossy".into())]).expect("bytes");
+        let err = from_bytes(&bytes, Path::new("g.safetensors")).expect_err("unknown");
+        assert!(err.to_string().contains("glossy"), "{err}");
     }
 
     #[test]

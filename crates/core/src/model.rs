@@ -1,6 +1,7 @@
 //! A trained (or training) radiance field together with everything needed to render it:
 //! its configuration, scene box, the field and the occupancy grid.
 
+use crate::appearance::SheetLighting;
 use crate::config::ModelConfig;
 use crate::field::{FieldBatch, NerfField, UnitCube};
 use crate::occupancy::OccupancyGrid;
@@ -23,6 +24,10 @@ pub struct NerfModel {
     pub field: NerfField,
     /// Empty-space skipping.
     pub occupancy: OccupancyGrid,
+    /// The room's lighting fitted to the training images (the `lit` appearance): deformed
+    /// and relit views are shaded at their new normals ([`crate::appearance`]). `None`:
+    /// the `radiance` appearance, the rest shading moves with the texture.
+    pub lighting: Option<SheetLighting>,
 }
 
 impl NerfModel {
@@ -35,7 +40,7 @@ impl NerfModel {
 
     /// Assembles a model from loaded parts.
     pub fn from_parts(config: ModelConfig, aabb: Aabb, field: NerfField, occupancy: OccupancyGrid) -> Self {
-        NerfModel { config, aabb, cube: UnitCube::for_box(&aabb), field, occupancy }
+        NerfModel { config, aabb, cube: UnitCube::for_box(&aabb), field, occupancy, lighting: None }
     }
 
     /// Density σ at world points, evaluated in batches; 0 outside the scene box (the

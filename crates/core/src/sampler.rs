@@ -6,7 +6,7 @@
 
 use crate::deform::MapStats;
 use crate::occupancy::OccupancyGrid;
-use glam::{DMat3, Vec3};
+use glam::{DMat3, DVec3, Vec3};
 use selvedge_types::camera::Ray;
 
 /// One sample of a ray ready for the field: its distance along the ray, the point the
@@ -173,6 +173,9 @@ pub struct RaySamples {
     pub samples: Vec<RaySample>,
     /// The deformation gradients [`RaySample::gradient`] indexes (empty for a static scene).
     pub gradients: Vec<DMat3>,
+    /// The rest-sheet normal (world axes) at each gradient's material point, same indices:
+    /// shading turns it by F⁻ᵀ ([`crate::appearance::Reshading`]).
+    pub rest_normals: Vec<DVec3>,
     /// How the samples near the fabric were mapped (zero for a static scene).
     pub stats: MapStats,
 }
@@ -182,6 +185,7 @@ impl RaySamples {
     pub fn clear(&mut self) {
         self.samples.clear();
         self.gradients.clear();
+        self.rest_normals.clear();
         self.stats = MapStats::default();
     }
 }

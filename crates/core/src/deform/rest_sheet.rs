@@ -272,6 +272,22 @@ impl RestSheet {
         self.sheet.band_m
     }
 
+    /// The unit world normal of the rest mid-surface at material point (s, t): the cross
+    /// product of its tangents ∂P/∂s × ∂P/∂t (the sheet normal n where the rest is flat).
+    /// Shading evaluates the fitted lighting here ([`crate::appearance`]).
+    pub fn normal_at(&self, s: f64, t: f64) -> DVec3 {
+        let r = self.rest_sample(s, t);
+        let ps = DVec3::new(1.0 + r.d_ds[0], r.d_ds[1], r.d_ds[2]);
+        let pt = DVec3::new(r.d_dt[0], 1.0 + r.d_dt[1], r.d_dt[2]);
+        let n = self.frame.q * ps.cross(pt);
+        let l = n.length();
+        if l > 0.0 && l.is_finite() {
+            n / l
+        } else {
+            self.frame.q.z_axis
+        }
+    }
+
     pub(super) fn rest_sample(&self, s: f64, t: f64) -> FieldSample {
         match &self.rest {
             Some(r) => r.sample_with_gradient(s, t),

@@ -22,7 +22,7 @@ use selvedge_types::camera::Ray;
 /// The view direction the colour network sees for `sample`: Rᵀ·dir with R the polar
 /// rotation of its deformation gradient, or `dir` itself (bit for bit) without one.
 pub fn canonical_dir(sample: &RaySample, gradients: &[DMat3]) -> Vec3 {
-    match gradients.get(sample.gradient as usize) {
+    match gradients.get(sample.gradient as usize).filter(|f| **f != DMat3::IDENTITY) {
         Some(&f) => match polar_decomposition(f) {
             Some(p) => (p.rotation.transpose() * sample.dir.as_dvec3()).as_vec3(),
             None => sample.dir,
@@ -70,6 +70,7 @@ pub struct DeformedSampler<'a> {
     grid: &'a OccupancyGrid,
     mask: Vec<u64>,
     marked: usize,
+    every_fabric_sample: bool,
 }
 
 impl<'a> DeformedSampler<'a> {
@@ -106,7 +107,15 @@ impl<'a> DeformedSampler<'a> {
             }
         });
         let marked = mask.iter().map(|w| w.count_ones() as usize).sum();
-        DeformedSampler { map, grid, mask, marked }
+        DeformedSampler { map, grid, mask, marked, every_fabric_sample: false }
+    }
+
+    /// The same sampler giving every fabric sample its deformation gradient and rest
+    /// normal, also where F = I: what a relit view needs (every point of the sheet is
+    /// shaded anew, not only the moved ones).
+    pub fn with_every_normal(mut self) -> Self {
+        self.every_fabric_sample = true;
+        self
     }
 
     /// The deformation.
@@ -137,8 +146,10 @@ impl<'a> DeformedSampler<'a> {
     }
 
     /// Appends the samples of `ray` to `out` (lattice t = (k + jitter)·step as in
-    /// [`crate::sampler::march`]) and the deformation gradients they refer to to
-    /// `gradients`; returns how many samples were added.
+    /// [`crate::sampler::march`]), the deformation gradients they refer to to
+    /// `gradients` and the rest normals at their material points to `rest_normals` (same
+    /// indices); returns how many samples were added.
+    #[allow(clippy::too_many_arguments)]
     pub fn march(
         &self,
         ray: &Ray,
@@ -146,6 +157,7 @@ impl<'a> DeformedSampler<'a> {
         jitter: f32,
         out: &mut Vec<RaySample>,
         gradients: &mut Vec<DMat3>,
+        rest_normals: &mut Vec<DVec3>,
         stats: &mut MapStats,
     ) -> usize {
         let grid = self.grid;
@@ -168,9 +180,10 @@ impl<'a> DeformedSampler<'a> {
                     let x = p - f.displacement_world.as_vec3();
                     if grid.is_occupied(x) {
                         let mut smp = RaySample::plain(t, x, ray.dir);
-                        if f.gradient != DMat3::IDENTITY {
+                        if f.gradient != DMat3::IDENTITY || self.every_fabric_sample {
                             smp.gradient = gradients.len() as u32;
                             gradients.push(f.gradient);
+                            rest_normals.push(self.map.rest().normal_at(f.material[0], f.material[1]));
                         }
                         out.push(smp);
                     }
@@ -196,7 +209,7 @@ impl<'a> DeformedSampler<'a> {
 impl Sampler for DeformedSampler<'_> {
     fn sample(&self, ray: &Ray, params: MarchParams, range: Option<(f32, f32)>, out: &mut RaySamples) {
         let start = out.samples.len();
-        self.march(ray, params, 0.5, &mut out.samples, &mut out.gradients, &mut out.stats);
+        self.march(ray, params, 0.5, &mut out.samples, &mut out.gradients, &mut out.rest_normals, &mut out.stats);
         if let Some((a, b)) = range {
             // The deformed walk has no range of its own: keep the in-range samples (their
             // gradient indices stay valid; unused gradients are harmless).

@@ -138,8 +138,8 @@ fn zero_field_marches_exactly_like_the_static_scene() {
         let ray = random_ray(&mut rng);
         let mut ts = Vec::new();
         march(&ray, &grid, params, 0.5, &mut ts);
-        let (mut got, mut gradients) = (Vec::new(), Vec::new());
-        sampler.march(&ray, params, 0.5, &mut got, &mut gradients, &mut stats);
+        let (mut got, mut gradients, mut normals) = (Vec::new(), Vec::new(), Vec::new());
+        sampler.march(&ray, params, 0.5, &mut got, &mut gradients, &mut normals, &mut stats);
         let want: Vec<RaySample> = ts.iter().map(|&t| RaySample::plain(t, ray.at(t), ray.dir)).collect();
         assert_eq!(got, want);
         assert!(gradients.is_empty());
@@ -165,8 +165,8 @@ fn skipping_under_deformation_drops_only_empty_samples() {
         let mut fabric_samples = 0;
         for _ in 0..300 {
             let ray = random_ray(&mut rng);
-            let (mut got, mut gradients) = (Vec::new(), Vec::new());
-            sampler.march(&ray, params, 0.5, &mut got, &mut gradients, &mut stats);
+            let (mut got, mut gradients, mut normals) = (Vec::new(), Vec::new(), Vec::new());
+            sampler.march(&ray, params, 0.5, &mut got, &mut gradients, &mut normals, &mut stats);
             fabric_samples += got.iter().filter(|s| s.gradient != RaySample::NO_GRADIENT).count();
             let resolved: Vec<RaySample> =
                 got.iter().map(|s| RaySample::plain(s.t, s.position, canonical_dir(s, &gradients))).collect();
@@ -200,9 +200,17 @@ fn vacated_samples_are_never_evaluated() {
     grid.fill(true);
     let sampler = DeformedSampler::new(&map, &grid);
     let ray = Ray { origin: Vec3::new(0.0, 0.0, 1.0), dir: Vec3::new(0.0, 0.0, -1.0) };
-    let (mut out, mut gradients) = (Vec::new(), Vec::new());
+    let (mut out, mut gradients, mut normals) = (Vec::new(), Vec::new(), Vec::new());
     let mut stats = MapStats::default();
-    sampler.march(&ray, MarchParams { step: 0.002, max_samples: 5000 }, 0.5, &mut out, &mut gradients, &mut stats);
+    sampler.march(
+        &ray,
+        MarchParams { step: 0.002, max_samples: 5000 },
+        0.5,
+        &mut out,
+        &mut gradients,
+        &mut normals,
+        &mut stats,
+    );
     let world_z = |s: &RaySample| 1.0 - s.t;
     assert!(out.iter().all(|s| !(-0.02..=0.02).contains(&world_z(s))), "samples in the vacated band");
     let band: Vec<&RaySample> = out.iter().filter(|s| (world_z(s) + 0.06).abs() <= 0.0199).collect();
@@ -360,10 +368,18 @@ fn a_deep_press_leaves_no_density_behind_with_the_measured_band() {
         grid.fill(true);
         let sampler = DeformedSampler::new(&map, &grid);
         let ray = Ray { origin: Vec3::new(0.0, 0.0, 1.0), dir: Vec3::new(0.0, 0.0, -1.0) };
-        let (mut out, mut gradients) = (Vec::new(), Vec::new());
+        let (mut out, mut gradients, mut normals) = (Vec::new(), Vec::new(), Vec::new());
         let mut stats = MapStats::default();
         let step = 0.001;
-        sampler.march(&ray, MarchParams { step, max_samples: 5000 }, 0.5, &mut out, &mut gradients, &mut stats);
+        sampler.march(
+            &ray,
+            MarchParams { step, max_samples: 5000 },
+            0.5,
+            &mut out,
+            &mut gradients,
+            &mut normals,
+            &mut stats,
+        );
         let front: Vec<Vec3> = out.iter().filter(|s| 1.0 - s.t > -0.02).map(|s| s.position).collect();
         let tau: f64 = soft_sheet_density(&front).iter().map(|&s| f64::from(s) * step as f64).sum();
         1.0 - (-tau).exp()

@@ -32,11 +32,28 @@ pub struct RenderOptions {
     pub samples_per_round: usize,
     /// Samples whose compositing weight is below this skip the colour network.
     pub min_weight: f32,
+    /// The lighting to show a `lit` model under (e.g. its fitted lighting turned,
+    /// [`crate::appearance::SheetLighting::rotated`]); `None`: the lighting it was fitted
+    /// under. Reaches only samples that carry a rest normal (a deformed sampler's, or every
+    /// fabric sample with [`DeformedSampler::with_every_normal`]).
+    pub lighting: Option<crate::appearance::SheetLighting>,
 }
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        RenderOptions { samples_per_round: 16, min_weight: 1e-5 }
+        RenderOptions { samples_per_round: 16, min_weight: 1e-5, lighting: None }
+    }
+}
+
+impl RenderOptions {
+    /// How `model`'s samples are reshaded under these options (`None` for a `radiance`
+    /// model).
+    pub fn reshading(&self, model: &NerfModel) -> Option<crate::appearance::Reshading> {
+        let fitted = model.lighting?;
+        Some(match self.lighting {
+            Some(shown) => crate::appearance::Reshading::relit(fitted, shown),
+            None => crate::appearance::Reshading::new(fitted),
+        })
     }
 }
 
@@ -122,6 +139,7 @@ impl NerfModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use selvedge_types::scene::DisplacementField;
 
     fn loss(sigma: &[f32], rgb: &[f32], dt: f32, bg: [f32; 3], up: [f32; 3]) -> f64 {
         let c = composite(sigma, rgb, dt, bg);
@@ -260,6 +278,86 @@ mod tests {
         // Pressed fabric: its key canonical point lies above the world point it shows.
         let moved = recs.iter().filter(|r| r.is_hit() && r.key_canonical[2] > r.key_world[2] + 0.01).count();
         assert!(moved > 10, "{moved} rays see the dent's canonical points");
+    }
+
+    /// Light from +x: the irradiance grows with the normal's x.
+    fn light_from_plus_x() -> crate::appearance::SheetLighting {
+        let mut l = crate::appearance::SheetLighting::uniform([0.5; 3]);
+        l.coefficients[3] = [-0.4; 3]; // Y_3 = −0.4886 x
+        l
+    }
+
+    #[test]
+    fn a_lit_model_shades_the_dent_anew_and_leaves_the_rest_alone() {
+        use crate::deform::tests::{press, sheet};
+        let sh = sheet();
+        let rest = RestSheet::new(&sh, None).unwrap_or_else(|e| panic!("{e}"));
+        let u = press(&sh, 0.05);
+        let map = rest.deform(&u, "press").unwrap_or_else(|e| panic!("{e}"));
+        let zero = DisplacementField::zeros(11, 15, sh.width_m, sh.height_m).unwrap_or_else(|e| panic!("{e}"));
+        let still_map = rest.deform(&zero, "zero").unwrap_or_else(|e| panic!("{e}"));
+        let mut model = sheet_model(4);
+        let cam = jobs_camera();
+        let opts = RenderOptions::default();
+        let radiance = model.render_deformed(&cam, &model.deformed_sampler(&map), &opts).view;
+        let still = model.render_view(&cam, &opts);
+        model.lighting = Some(light_from_plus_x());
+        let lit = model.render_deformed(&cam, &model.deformed_sampler(&map), &opts).view;
+        // At rest a lit model renders as trained, bit for bit, with or without the map.
+        assert_eq!(model.render_view(&cam, &opts).rgba, still.rgba);
+        assert_eq!(model.render_deformed(&cam, &model.deformed_sampler(&still_map), &opts).view.rgba, still.rgba);
+        // Only pixels the press changed are reshaded; the dent's flank facing the light
+        // (−x, its normal tilts towards +x) brightens and the other darkens.
+        let (mut changed, mut brighter, mut darker) = (0, 0, 0);
+        for p in 0..(cam.width * cam.height) as usize {
+            let d: f32 = (0..3).map(|c| lit.rgba[4 * p + c] - radiance.rgba[4 * p + c]).sum();
+            if d == 0.0 {
+                continue;
+            }
+            assert_ne!(radiance.rgba[4 * p..4 * p + 4], still.rgba[4 * p..4 * p + 4], "pixel {p} did not move");
+            changed += 1;
+            let ray = cam.pixel_ray(p as u32 % cam.width, p as u32 / cam.width);
+            let x = ray.at(lit.depth[p]).x;
+            if d.abs() > 1e-3 {
+                brighter += usize::from((x < -0.02) == (d > 0.0) && x.abs() > 0.02);
+                darker += usize::from((x < -0.02) != (d > 0.0) && x.abs() > 0.02);
+            }
+        }
+        assert!(changed > 50, "{changed} pixels reshaded");
+        assert!(brighter > 10 * darker.max(1), "{brighter} pixels shaded as the light says, {darker} against it");
+    }
+
+    #[test]
+    fn a_relit_view_changes_the_whole_sheet_and_no_change_is_bit_exact() {
+        use crate::deform::tests::sheet;
+        let sh = sheet();
+        let rest = RestSheet::new(&sh, None).unwrap_or_else(|e| panic!("{e}"));
+        let zero = DisplacementField::zeros(11, 15, sh.width_m, sh.height_m).unwrap_or_else(|e| panic!("{e}"));
+        let map = rest.deform(&zero, "zero").unwrap_or_else(|e| panic!("{e}"));
+        let mut model = sheet_model(7);
+        let fitted = light_from_plus_x();
+        model.lighting = Some(fitted);
+        let cam = jobs_camera();
+        let still = model.render_view(&cam, &RenderOptions::default());
+        let sampler = model.deformed_sampler(&map).with_every_normal();
+        let same = RenderOptions { lighting: Some(fitted), ..RenderOptions::default() };
+        assert_eq!(model.render_deformed(&cam, &sampler, &same).view.rgba, still.rgba);
+        // The light swung from +x to −x: the sheet (normal +z, no x) keeps its irradiance
+        // level but a light from the front (+z) brightens it everywhere.
+        let front = fitted.rotated(glam::DMat3::from_rotation_y(-std::f64::consts::FRAC_PI_2));
+        let relit = model
+            .render_deformed(&cam, &sampler, &RenderOptions { lighting: Some(front), ..RenderOptions::default() })
+            .view;
+        // (Pixels that see only the model's stray cells off the sheet stay as they were.)
+        let (mut up, mut down, mut hit) = (0, 0, 0);
+        for p in 0..(cam.width * cam.height) as usize {
+            if still.rgba[4 * p + 3] > 0.5 && still.rgba[4 * p + 1] > 0.02 && still.rgba[4 * p + 1] < 0.98 {
+                hit += 1;
+                up += usize::from(relit.rgba[4 * p + 1] > still.rgba[4 * p + 1]);
+                down += usize::from(relit.rgba[4 * p + 1] < still.rgba[4 * p + 1]);
+            }
+        }
+        assert!(hit > 100 && up * 10 > hit * 7 && down == 0, "{up} of {hit} sheet pixels brightened, {down} darkened");
     }
 
     #[test]

@@ -6,10 +6,12 @@
 use super::composite::Rounds;
 use super::jobs::{KeyTrack, KEY_WEIGHT};
 use super::{RenderOptions, RenderedView, TILE};
+use crate::appearance::{deformed_normal, Reshading};
 use crate::deform::{canonical_dir, MapStats};
 use crate::field::FieldBatch;
 use crate::model::NerfModel;
 use crate::sampler::{RaySample, RaySamples, Sampler};
+use glam::Vec3;
 use rayon::prelude::*;
 use selvedge_types::camera::{Camera, Ray};
 
@@ -106,6 +108,7 @@ impl NerfModel {
         s.keys.clear();
         s.keys.resize(nr, KeyTrack::default());
         let dt = params.step;
+        let reshading = opts.reshading(self);
         let mut density_samples = 0u64;
         let mut colour_samples = 0u64;
         loop {
@@ -130,7 +133,7 @@ impl NerfModel {
             self.weigh_round(opts, dt, s);
             if !s.keep.is_empty() {
                 colour_samples += s.keep.len() as u64;
-                self.shade_round(s);
+                self.shade_round(s, reshading.as_ref());
             }
         }
         for r in 0..nr {
@@ -176,8 +179,9 @@ impl NerfModel {
         }
     }
 
-    /// Colours of the kept samples, accumulated into their rays.
-    fn shade_round(&self, s: &mut TileScratch) {
+    /// Colours of the kept samples, accumulated into their rays; samples with a rest
+    /// normal are reshaded at their deformed normal when the model is `lit`.
+    fn shade_round(&self, s: &mut TileScratch, reshading: Option<&Reshading>) {
         let keep = std::mem::take(&mut s.keep);
         if !s.samples.gradients.is_empty() {
             // Deformed samples see their view direction turned into the canonical frame;
@@ -190,6 +194,20 @@ impl NerfModel {
             }
         }
         self.field.forward_colour_subset(&mut s.batch, &keep);
+        if let Some(r) = reshading.filter(|_| !s.samples.rest_normals.is_empty()) {
+            for (j, &k) in keep.iter().enumerate() {
+                let smp = &s.samples.samples[s.sample_index[k as usize] as usize];
+                let g = smp.gradient as usize;
+                let (Some(f), Some(n)) = (s.samples.gradients.get(g), s.samples.rest_normals.get(g)) else {
+                    continue;
+                };
+                let d_c = Vec3::from_array(s.batch.dirs[k as usize]).as_dvec3();
+                let k3 = r.factor(*n, d_c, deformed_normal(*f, *n), smp.dir.as_dvec3());
+                let rgb = &mut s.batch.rgb[3 * j..3 * j + 3];
+                let out = Reshading::apply([rgb[0], rgb[1], rgb[2]], k3);
+                rgb.copy_from_slice(&out);
+            }
+        }
         for (j, &k) in keep.iter().enumerate() {
             let k = k as usize;
             let r = s.owner[k] as usize;

@@ -143,7 +143,16 @@ fn train(scene: &Path, out: &Path, plan: &DemoPlan, seed: u64) -> Result<TrainOu
     if let Some(problem) = &setup.holdout_problem {
         eprintln!("warning: no held-out PSNR during training: {problem}");
     }
-    let TrainingSetup { data, model, holdout, .. } = setup;
+    let TrainingSetup { data, mut model, holdout, .. } = setup;
+    let fit = super::train::dataset_lighting(&data, Some(super::train::AppearanceArg::Lit))?;
+    if let Some(f) = &fit {
+        eprintln!(
+            "  lighting fitted over {} sheet points (rest normals within {:.0}° of the sheet's)",
+            f.points[0] + f.points[1],
+            f.normal_spread_deg
+        );
+    }
+    model.lighting = fit.map(|f| f.lighting);
     let mut trainer = Trainer::new(model, &data, TrainConfig::default(), seed);
     let clock = MonotonicClock::new();
     let bar = ProgressBar::new(1000);

@@ -5,7 +5,9 @@ use crate::output::print_json;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use selvedge_core::appearance::{fit_dataset_lighting, DatasetLightingError, LightingFit, LightingFitOptions};
 use selvedge_core::checkpoint;
+use selvedge_core::dataset::Dataset;
 use selvedge_core::train::{train_within, Budget, CurvePoint, TrainEvent, Trainer, TrainingSetup};
 use selvedge_core::TrainConfig;
 use selvedge_types::MonotonicClock;
@@ -35,9 +37,45 @@ pub struct TrainArgs {
     /// Seconds between held-out evaluations.
     #[arg(long, default_value_t = 30.0)]
     pub eval_every: f64,
+    /// Appearance: `lit` (albedo × a lighting fitted over the sheet of the dataset's
+    /// scene.toml, so deformed views are shaded anew) or `radiance` (one colour per
+    /// point; the rest shading moves with the texture). Default: `lit` when the dataset
+    /// has a scene.toml, else `radiance`.
+    #[arg(long, value_enum)]
+    pub appearance: Option<AppearanceArg>,
     /// Print JSON lines (progress, then a summary) instead of a progress bar.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--appearance` (see [`selvedge_core::appearance::Appearance`]).
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AppearanceArg {
+    /// Albedo × fitted lighting.
+    Lit,
+    /// One view-dependent colour.
+    Radiance,
+}
+
+/// The lighting for `data` as `wanted` asks: fitted for `lit`, none for `radiance`, and
+/// for no choice fitted when the dataset has a scene.toml (else none, with a note).
+pub fn dataset_lighting(data: &Dataset, wanted: Option<AppearanceArg>) -> Result<Option<LightingFit>> {
+    let opts = LightingFitOptions::default();
+    match wanted {
+        Some(AppearanceArg::Radiance) => Ok(None),
+        Some(AppearanceArg::Lit) => Ok(Some(fit_dataset_lighting(data, &opts)?)),
+        None => match fit_dataset_lighting(data, &opts) {
+            Ok(f) => Ok(Some(f)),
+            Err(DatasetLightingError::MissingScene(p)) => {
+                eprintln!(
+                    "note: {} not found: training the radiance appearance (deformed views keep the rest shading)",
+                    p.display()
+                );
+                Ok(None)
+            }
+            Err(e) => Err(e.into()),
+        },
+    }
 }
 
 /// What a training run did.
@@ -66,6 +104,10 @@ pub struct TrainSummary {
     pub curve: Vec<CurvePoint>,
     /// Peak resident memory of the process (Linux VmHWM), MiB.
     pub peak_rss_mib: Option<f64>,
+    /// `lit` or `radiance`.
+    pub appearance: &'static str,
+    /// The lighting fit of a `lit` model.
+    pub lighting_fit: Option<LightingFit>,
 }
 
 /// Peak resident set size of this process in MiB, from /proc/self/status (Linux only).
@@ -89,7 +131,9 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
     if let Some(problem) = &setup.holdout_problem {
         eprintln!("warning: no held-out PSNR during training: {problem}");
     }
-    let TrainingSetup { data, model, holdout, .. } = setup;
+    let TrainingSetup { data, mut model, holdout, .. } = setup;
+    let lighting_fit = dataset_lighting(&data, a.appearance)?;
+    model.lighting = lighting_fit.map(|f| f.lighting);
     let parameters = model.field.parameter_count();
     let mut trainer = Trainer::new(model, &data, TrainConfig::default(), a.seed);
     let bar = if a.json {
@@ -154,6 +198,8 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
         holdout_psnr_db: final_psnr,
         curve: outcome.curve,
         peak_rss_mib: peak_rss_mib(),
+        appearance: if lighting_fit.is_some() { "lit" } else { "radiance" },
+        lighting_fit,
     };
     if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;

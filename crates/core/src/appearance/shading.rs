@@ -1,0 +1,185 @@
+//! [`Reshading`]: the trained (rest) radiance of a sample shown under a new normal or a
+//! new lighting, radiance · E_shown(n_now) / E_fitted(n_rest) in linear light.
+//!
+//! Colours in datasets and in the field are sRGB-encoded (DESIGN §8); light adds and
+//! scales in linear light, so the factor is applied after decoding and the result encoded
+//! again. A sample whose normal and lighting are unchanged keeps its colour bit for bit.
+
+use glam::{DMat3, DVec3};
+
+use super::lighting::SheetLighting;
+
+/// Largest factor a reshaded sample may get (a fit evaluated far from the normals it saw
+/// may dip towards zero at the rest normal; the floor and this cap keep the result sane).
+pub const MAX_FACTOR: f64 = 8.0;
+
+/// sRGB-encoded value (0..1) → linear light.
+#[inline]
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.040_45 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Linear light → sRGB-encoded value (clamped to 0..1).
+#[inline]
+pub fn linear_to_srgb(c: f32) -> f32 {
+    let c = c.clamp(0.0, 1.0);
+    if c <= 0.003_130_8 {
+        c * 12.92
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// A rest normal carried by deformation gradient `f` (world axes): normalize(F⁻ᵀ n),
+/// `n` itself where F = I (bit for bit) or where F is singular.
+pub fn deformed_normal(f: DMat3, n: DVec3) -> DVec3 {
+    if f == DMat3::IDENTITY {
+        return n;
+    }
+    let m = f.inverse().transpose() * n;
+    let l = m.length();
+    if l > 0.0 && l.is_finite() {
+        m / l
+    } else {
+        n
+    }
+}
+
+/// The lighting a model was fitted under and the lighting it is shown under.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reshading {
+    /// The lighting of the training images (divides out the rest shading).
+    pub fitted: SheetLighting,
+    /// The lighting to show: the fitted one, or a relit room ([`SheetLighting::rotated`]).
+    pub shown: SheetLighting,
+    relit: bool,
+}
+
+impl Reshading {
+    /// Shows the model under the lighting it was fitted under.
+    pub fn new(fitted: SheetLighting) -> Self {
+        Reshading { fitted, shown: fitted, relit: false }
+    }
+
+    /// Shows the model under `shown` instead.
+    pub fn relit(fitted: SheetLighting, shown: SheetLighting) -> Self {
+        Reshading { fitted, shown, relit: shown != fitted }
+    }
+
+    /// Whether the shown lighting differs from the fitted one (then every sample on the
+    /// sheet changes, deformed or not).
+    pub fn is_relit(&self) -> bool {
+        self.relit
+    }
+
+    /// The per-channel factor for a sample seen along world direction `dir_world` whose
+    /// canonical point has rest normal `n_rest` (world axes, seen along the canonical
+    /// direction `dir_canonical`) and whose normal is now `n_now`. Each normal is turned
+    /// to the side its ray sees. Exactly 1 when nothing changed; 1 for non-finite input.
+    pub fn factor(&self, n_rest: DVec3, dir_canonical: DVec3, n_now: DVec3, dir_world: DVec3) -> [f64; 3] {
+        if !self.relit && n_rest == n_now && dir_canonical == dir_world {
+            return [1.0; 3];
+        }
+        let facing = |n: DVec3, d: DVec3| if n.dot(d) > 0.0 { -n } else { n };
+        let (a, b) = (facing(n_rest, dir_canonical), facing(n_now, dir_world));
+        if !(a.is_finite() && b.is_finite()) {
+            return [1.0; 3];
+        }
+        let (e_rest, e_now, floor) = (self.fitted.irradiance(a), self.shown.irradiance(b), self.fitted.floor());
+        let mut k = [1.0; 3];
+        for c in 0..3 {
+            let num = e_now[c].max(floor[c]);
+            let den = e_rest[c].max(floor[c]);
+            let f = num / den;
+            k[c] = if f.is_finite() { f.clamp(0.0, MAX_FACTOR) } else { 1.0 };
+        }
+        k
+    }
+
+    /// An sRGB-encoded colour with `factor` applied in linear light; unchanged (bit for
+    /// bit) when every factor is 1.
+    pub fn apply(rgb: [f32; 3], factor: [f64; 3]) -> [f32; 3] {
+        if factor == [1.0; 3] {
+            return rgb;
+        }
+        let mut out = rgb;
+        for c in 0..3 {
+            out[c] = linear_to_srgb((f64::from(srgb_to_linear(rgb[c])) * factor[c]) as f32);
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn room() -> SheetLighting {
+        // Ambient plus light from +x+z (the l ≤ 1 bands of a directional light).
+        let mut l = SheetLighting::uniform([0.6; 3]);
+        l.coefficients[3] = [-0.4; 3]; // −0.4886·x · (−0.4) → brighter towards +x
+        l.coefficients[2] = [0.3; 3];
+        l
+    }
+
+    #[test]
+    fn srgb_round_trips() {
+        for i in 0..=255 {
+            let c = i as f32 / 255.0;
+            assert!((linear_to_srgb(srgb_to_linear(c)) - c).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn unchanged_normals_keep_their_colour_bit_for_bit() {
+        let r = Reshading::new(room());
+        let n = DVec3::new(0.1, 0.2, 0.97).normalize();
+        let d = DVec3::new(0.0, 0.0, -1.0);
+        assert_eq!(r.factor(n, d, n, d), [1.0; 3]);
+        assert_eq!(Reshading::apply([0.3, 0.5, 0.7], [1.0; 3]), [0.3, 0.5, 0.7]);
+    }
+
+    #[test]
+    fn a_normal_turned_away_from_the_light_darkens_and_towards_it_brightens() {
+        let r = Reshading::new(room());
+        let d = DVec3::new(0.0, 0.0, -1.0);
+        let away = r.factor(DVec3::Z, d, DVec3::new(-0.5, 0.0, 0.87).normalize(), d);
+        let towards = r.factor(DVec3::Z, d, DVec3::new(0.5, 0.0, 0.87).normalize(), d);
+        assert!(away[0] < 0.9 && towards[0] > 1.1, "{away:?} {towards:?}");
+        let c = Reshading::apply([0.5; 3], away);
+        assert!(c[0] < 0.5);
+    }
+
+    #[test]
+    fn the_side_a_ray_sees_decides_the_normal() {
+        // Seen from behind, a normal is flipped: a sheet lit from the front stays dark
+        // on its back whichever way its normal was stored.
+        let r = Reshading::new(room());
+        let back = DVec3::new(0.0, 0.0, 1.0);
+        let f1 = r.factor(DVec3::Z, back, DVec3::new(0.3, 0.0, 0.95).normalize(), back);
+        let f2 = r.factor(-DVec3::Z, back, -DVec3::new(0.3, 0.0, 0.95).normalize(), back);
+        assert_eq!(f1, f2);
+    }
+
+    #[test]
+    fn hostile_inputs_give_finite_bounded_factors() {
+        let mut dark = room();
+        dark.coefficients[0] = [0.0; 3]; // mean 0: the floor takes over
+        for r in [Reshading::new(room()), Reshading::new(dark), Reshading::relit(room(), dark)] {
+            for (a, b) in [
+                (DVec3::Z, DVec3::splat(f64::NAN)),
+                (DVec3::splat(f64::INFINITY), DVec3::Z),
+                (DVec3::Z, -DVec3::Z),
+                (DVec3::ZERO, DVec3::X),
+            ] {
+                let k = r.factor(a, DVec3::NEG_Z, b, DVec3::NEG_Z);
+                assert!(k.iter().all(|v| v.is_finite() && (0.0..=MAX_FACTOR).contains(v)), "{k:?}");
+                assert!(Reshading::apply([0.5; 3], k).iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
+            }
+        }
+    }
+}
