@@ -197,13 +197,16 @@ struct Mapped {
     gradient: mat3x3<f32>,
     // Whether F differs from the identity (the view direction then turns).
     turns: bool,
+    // The rest sheet's unit world normal at the point's material point (fabric points
+    // whose F turns; RestSheet::normal_at).
+    rest_normal: vec3<f32>,
     work: u32,
 }
 
 // Maps world point `x` of the deformed scene (canonical_map.rs: SheetDeformation::map_point).
 fn map_point(x: vec3<f32>) -> Mapped {
     let id = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
-    var out = Mapped(MAP_STATIC, x, id, false, 0u);
+    var out = Mapped(MAP_STATIC, x, id, false, vec3<f32>(0.0, 0.0, 1.0), 0u);
     if !(finite(x.x) && finite(x.y) && finite(x.z)) {
         out.kind = MAP_UNRESOLVED;
         return out;
@@ -244,6 +247,12 @@ fn map_point(x: vec3<f32>) -> Mapped {
                 );
                 out.gradient = q * f_sheet * transpose(q);
                 out.turns = true;
+                let r = sol.rest;
+                let ps = vec3<f32>(1.0 + r.d_ds.x, r.d_ds.y, r.d_ds.z);
+                let pt = vec3<f32>(r.d_dt.x, 1.0 + r.d_dt.y, r.d_dt.z);
+                let nr = q * cross(ps, pt);
+                let ln = length(nr);
+                out.rest_normal = select(q[2], nr / ln, ln > 0.0 && ln < 3.0e38);
             }
             return out;
         }

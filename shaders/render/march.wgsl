@@ -25,6 +25,8 @@ struct Visit {
     at: vec3<f32>,
     turns: bool,
     gradient: mat3x3<f32>,
+    // The rest normal of a turning fabric sample (for reshading).
+    rest_normal: vec3<f32>,
     // Lattice index of the next point to visit.
     next_k: f32,
     // Loop iterations the in-plane solves took.
@@ -35,7 +37,7 @@ struct Visit {
 fn visit_point(origin: vec3<f32>, dir: vec3<f32>, kk: f32, t: f32) -> Visit {
     let id = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
     let p = origin + dir * t;
-    var v = Visit(false, p, false, id, kk + 1.0, 0u);
+    var v = Visit(false, p, false, id, vec3<f32>(0.0, 0.0, 1.0), kk + 1.0, 0u);
     let cell = cell_of(p);
     if !cell.inside {
         return v;
@@ -61,6 +63,7 @@ fn visit_point(origin: vec3<f32>, dir: vec3<f32>, kk: f32, t: f32) -> Visit {
             v.at = m.canonical;
             v.turns = m.turns;
             v.gradient = m.gradient;
+            v.rest_normal = m.rest_normal;
         }
     } else if m.kind == MAP_STATIC {
         v.sampled = occupied_index(i);
@@ -179,7 +182,11 @@ fn march(@builtin(global_invocation_id) gid: vec3<u32>) {
                     // The colour network sees the direction in the canonical frame, Rᵀ d.
                     view = transpose(polar_rotation(v.gradient)) * dir;
                 }
-                let rgb = colour_mlp(view);
+                var rgb = colour_mlp(view);
+                if v.turns && params.lighting_offset != 0u {
+                    // A lit model's sample shaded at its deformed normal.
+                    rgb = reshade(rgb, v.rest_normal, view, deformed_normal(v.gradient, v.rest_normal), dir);
+                }
                 acc += w * rgb;
                 opacity += w;
                 depth_acc += w * t;

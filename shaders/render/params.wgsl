@@ -95,7 +95,9 @@ struct RenderParams {
     // Offsets (in floats) of the density and colour MLP weights in `weights`.
     density_offset: u32,
     colour_offset: u32,
-    _pad1: u32,
+    // Offset in floats of a lit model's lighting (SH2 × rgb, appearance/lighting.rs) in
+    // `weights`; 0: the radiance appearance (no reshading).
+    lighting_offset: u32,
     _pad2: u32,
     // This pass: the first of the view (1) or a later one (0); the walking work and the
     // samples a ray may take in it; the number of ray jobs in `jobs` (0: one whole ray

@@ -31,7 +31,7 @@ macro_rules! render_kernel {
     };
 }
 
-render_kernel!("params.wgsl", "grid.wgsl", "field.wgsl", "deform.wgsl", "march.wgsl");
+render_kernel!("params.wgsl", "grid.wgsl", "field.wgsl", "deform.wgsl", "shading.wgsl", "march.wgsl");
 
 /// What the render kernel is called in messages about the joined module.
 pub const RENDER_WGSL_PATH: &str = "shaders/render/*.wgsl";
@@ -161,8 +161,9 @@ pub struct RenderParams {
     pub density_offset: u32,
     /// Offset in floats of the colour weights.
     pub colour_offset: u32,
-    /// Unused.
-    pub _pad1: u32,
+    /// Offset in floats of a lit model's lighting (SH2 × rgb) in the weight buffer; 0 for
+    /// a radiance model (nothing is reshaded).
+    pub lighting_offset: u32,
     /// Unused.
     pub _pad2: u32,
     /// 1 in the first pass of a view, 0 in later ones.
@@ -384,7 +385,7 @@ mod tests {
         let rust = members!(RenderParams; c2w, fx, fy, cx, cy, width, height, grid_levels, grid_features,
             box_min, step, box_max, jitter, cube_origin, cube_size, occupancy_cells, max_samples,
             cell_size, min_weight, min_transmittance, _pad0, density_in, density_hidden, colour_hidden,
-            colour_layers, density_offset, colour_offset, _pad1, _pad2, first_pass, walk_per_pass,
+            colour_layers, density_offset, colour_offset, lighting_offset, _pad2, first_pass, walk_per_pass,
             samples_per_pass, job_count);
         check_struct(&module, "RenderParams", std::mem::size_of::<RenderParams>(), &rust);
     }

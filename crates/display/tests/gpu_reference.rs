@@ -5,6 +5,7 @@
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
+use selvedge_core::appearance::SheetLighting;
 use selvedge_core::config::{HashGridConfig, ModelConfig};
 use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::psnr;
@@ -183,6 +184,42 @@ fn deformed_gpu_views_match_the_cpu_reference() {
             // Measured 129–136 dB.
             assert!(p >= 120.0, "{name} rest, view {k}: GPU vs CPU {p:.2} dB < 120");
         }
+    }
+}
+
+/// A lit model (lighting from upper left, SH2 with every band) reshades the pressed
+/// fabric at its deformed normals on the GPU as on the CPU.
+#[test]
+fn lit_deformed_gpu_views_match_the_cpu_reference() {
+    let ctx = context();
+    let renderer = GpuRenderer::new(&ctx).unwrap_or_else(|e| panic!("{e}"));
+    let opts = RenderOptions::default();
+    let radiance = slab_model(8);
+    let mut lit = radiance.clone();
+    let mut light = SheetLighting::uniform([0.3, 0.28, 0.25]);
+    for (k, c) in [(1, -0.4f32), (2, 0.2), (3, 0.5), (4, 0.05), (6, -0.04), (8, 0.03)] {
+        light.coefficients[k] = [c, 0.9 * c, 0.8 * c];
+    }
+    lit.lighting = Some(light);
+    let gpu = GpuModel::upload(&ctx, &lit).unwrap_or_else(|e| panic!("{e}"));
+    let sh = sheet();
+    let folds = field(&sh, 33, |s, t| [0.0, 0.0, 0.03 * (9.0 * s + t).cos()]);
+    let rest = RestSheet::new(&sh, Some(folds)).unwrap_or_else(|e| panic!("{e}"));
+    let u = press(&sh);
+    let map = rest.deform(&u, "press").unwrap_or_else(|e| panic!("{e}"));
+    let sampler = lit.deformed_sampler(&map);
+    let deformation = GpuDeformation::upload(&ctx, &sampler).unwrap_or_else(|e| panic!("{e}"));
+    for (k, cam) in views().iter().enumerate().take(3) {
+        let cpu = lit.render_deformed(cam, &sampler, &opts);
+        let got = renderer.render(&ctx, &lit, &gpu, Some(&deformation), cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+        let p = psnr(&over_grey(&got), &over_grey(&cpu.view)).unwrap();
+        let unshaded = radiance.render_deformed(cam, &radiance.deformed_sampler(&map), &opts);
+        let reshaded =
+            over_grey(&unshaded.view).iter().zip(over_grey(&cpu.view)).filter(|(a, b)| (*a - b).abs() > 0.01).count();
+        eprintln!("lit view {k}: GPU vs CPU {p:.1} dB ({reshaded} channels reshaded by > 0.01)");
+        assert!(reshaded > 10, "view {k}: the shading hardly changes the image ({reshaded} channels)");
+        // Measured 125–131 dB (the issue asks for 45).
+        assert!(p >= 110.0, "lit view {k}: GPU vs CPU {p:.2} dB < 110");
     }
 }
 

@@ -188,14 +188,29 @@ fn a_still_view_without_change_reuses_every_pixel() {
 
 #[test]
 fn a_press_remarches_only_the_rays_through_its_boxes_and_matches_a_full_render() {
-    let m = model();
+    press_remarches_only_the_rays_through_its_boxes(&model());
+}
+
+/// A lit model's reshaded normals change only where the displacement's gradient does,
+/// inside the dirty region: the same boxes cover them.
+#[test]
+fn a_lit_models_reshaded_press_stays_inside_the_boxes() {
+    let mut m = model();
+    let mut light = selvedge_core::appearance::SheetLighting::uniform([0.4; 3]);
+    light.coefficients[3] = [-0.5; 3];
+    light.coefficients[1] = [0.3; 3];
+    m.lighting = Some(light);
+    press_remarches_only_the_rays_through_its_boxes(&m);
+}
+
+fn press_remarches_only_the_rays_through_its_boxes(m: &NerfModel) {
     let opts = RenderOptions::default();
     let cam = camera_at(eye0());
     let rest = RestSheet::new(&sheet(), None).unwrap_or_else(|e| panic!("{e}"));
     let zero = zero_field();
     let mut cache = RayCache::new(SIZE, SIZE);
     let still = m.render_view(&cam, &opts);
-    frame(&mut cache, &mut CpuExecutor::new(&m, None, opts), &cam, &SceneChange::Unchanged);
+    frame(&mut cache, &mut CpuExecutor::new(m, None, opts), &cam, &SceneChange::Unchanged);
 
     let mut previous = deform(&rest, &zero);
     let mut prev_view = still;
@@ -207,7 +222,7 @@ fn a_press_remarches_only_the_rays_through_its_boxes_and_matches_a_full_render()
         let region = press_region(shape);
         let change = SceneChange::deformation(&previous, &map, &SheetChange::Within(region));
         let SceneChange::Dirty(boxes) = &change else { panic!("a press is a change: {change:?}") };
-        let mut exec = CpuExecutor::new(&m, Some(&sampler), opts);
+        let mut exec = CpuExecutor::new(m, Some(&sampler), opts);
         let (got, counts) = frame(&mut cache, &mut exec, &cam, &change);
         let n = (SIZE * SIZE) as usize;
         // Exactly the rays through a box are re-marched.

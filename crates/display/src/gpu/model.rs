@@ -1,5 +1,6 @@
-//! The model on the GPU, uploaded once: hash tables, both MLPs' weights, the level table
-//! and the occupancy bits. Frames only rewrite the uniform (DESIGN §6).
+//! The model on the GPU, uploaded once: hash tables, both MLPs' weights (and a lit
+//! model's lighting after them), the level table and the occupancy bits. Frames only
+//! rewrite the uniform (DESIGN §6).
 
 use selvedge_core::model::NerfModel;
 use wgpu::util::DeviceExt;
@@ -27,6 +28,7 @@ pub(crate) struct ModelShape {
     pub colour_layers: u32,
     pub density_offset: u32,
     pub colour_offset: u32,
+    pub lighting_offset: u32,
 }
 
 fn check(what: &str, width: usize) -> Result<u32, GpuError> {
@@ -60,11 +62,19 @@ impl GpuModel {
             colour_layers: (c.len() - 2) as u32,
             density_offset: 0,
             colour_offset: f.density.params.len() as u32,
+            lighting_offset: if model.lighting.is_some() {
+                (f.density.params.len() + f.colour.params.len()) as u32
+            } else {
+                0
+            },
         };
         check("the colour MLP's input", colour_in)?;
         let mut weights = Vec::with_capacity(f.density.params.len() + f.colour.params.len());
         weights.extend_from_slice(&f.density.params);
         weights.extend_from_slice(&f.colour.params);
+        if let Some(l) = &model.lighting {
+            weights.extend(l.coefficients.iter().flatten());
+        }
         let levels: Vec<GridLevel> = grid
             .levels()
             .iter()

@@ -187,6 +187,7 @@ impl GpuRenderer {
             colour_layers: s.colour_layers,
             density_offset: s.density_offset,
             colour_offset: s.colour_offset,
+            lighting_offset: s.lighting_offset,
             first_pass: 1,
             ..Zeroable::zeroed()
         }
