@@ -5,7 +5,11 @@
 //! `--displacement` (and once without, for contrast), scores every render with
 //! `selvedge eval`, and prints a Markdown table. Two more fields come from the physics
 //! itself: a fingertip press solved with `physics solve --depth-m 0.06` and the
-//! largest-swing frame of 20 s of `physics simulate --wind high`.
+//! largest-swing frame of 20 s of `physics simulate --wind high`. Each deformed split is
+//! also rendered as the lit model trained, with its lighting ignored (`--appearance
+//! radiance`) and with the declared band, each scored over the whole image and the moved
+//! region, beside the rest renders over the same pixels; last, relit scenes (the
+//! generator's light turned 40°, −15° and −60°, 20°) against the model relit and not.
 
 use anyhow::{Context, Result};
 use std::path::Path;
@@ -51,7 +55,29 @@ struct Row {
     seconds_per_view: f64,
     setup_seconds: f64,
     max_residual_m: f64,
+    /// Whole-image PSNR / SSIM and moved-region PSNR per appearance variant.
+    appearance: Vec<Variant>,
+    /// The rest renders' PSNR over the same moved pixels against the rest truth: what
+    /// the model shows there before anything moves.
+    static_moved_psnr: f64,
 }
+
+/// The same model rendered one way.
+struct Variant {
+    name: &'static str,
+    psnr: f64,
+    ssim: f64,
+    moved_psnr: f64,
+    seconds_per_view: f64,
+}
+
+/// The ways each deformed split is rendered: the lit model as trained, its lighting
+/// ignored (the radiance appearance), and that with the declared band (before issue 13).
+const VARIANTS: [(&str, &[&str]); 3] = [
+    ("lit", &[]),
+    ("radiance", &["--appearance", "radiance"]),
+    ("radiance, declared band", &["--appearance", "radiance", "--declared-band"]),
+];
 
 impl Bench<'_> {
     /// A path in the output folder.
@@ -98,11 +124,34 @@ impl Bench<'_> {
     /// Renders `split` of `data` into `pred` (deformed by `field` when given); the
     /// render's JSON summary line.
     fn render(&self, model: &str, data: &str, split: &str, pred: &str, field: Option<&str>) -> Result<String> {
+        self.render_with(model, data, split, pred, field, &[])
+    }
+
+    /// [`Self::render`] with `extra` flags.
+    fn render_with(
+        &self,
+        model: &str,
+        data: &str,
+        split: &str,
+        pred: &str,
+        field: Option<&str>,
+        extra: &[&str],
+    ) -> Result<String> {
         let mut a = vec!["render", "--model", model, "--data", data, "--split", split, "--out", pred, "--json"];
         if let Some(f) = field {
             a.extend(["--displacement", f]);
         }
+        a.extend(extra);
         Ok(last_line(&output(self.root, self.bin, &a)?).to_string())
+    }
+
+    /// PSNR over the moved region of `pred` against `split` of `data` (the pixels whose
+    /// truth differs from `against`'s view of the same name by > 0.02).
+    fn eval_moved(&self, data: &str, split: &str, pred: &str, against: &str) -> Result<f64> {
+        let a = ["eval", "--data", data, "--split", split, "--pred", pred, "--moved-against", against, "--json"];
+        let e = output(self.root, self.bin, &a)?;
+        let v: serde_json::Value = serde_json::from_str(last_line(&e)).context("eval JSON")?;
+        v["moved"]["psnr_db"].as_f64().context("no moved.psnr_db in the eval report")
     }
 
     /// PSNR and SSIM of the renders in `pred` against `split` of `data`.
@@ -121,7 +170,21 @@ impl Bench<'_> {
         let still = self.p(&format!("pred_{shape}_without_field"));
         self.render(model, &d, "deformed_test", &still, None)?;
         let (still_psnr, still_ssim) = self.eval(&d, "deformed_test", &still)?;
+        let mut appearance = Vec::new();
+        for (name, flags) in VARIANTS {
+            let out = self.p(&format!("pred_{shape}_{}", name.replace([' ', ','], "_")));
+            let summary = self.render_with(model, &d, "deformed_test", &out, Some(field), flags)?;
+            let (psnr, ssim) = self.eval(&d, "deformed_test", &out)?;
+            let moved_psnr = self.eval_moved(&d, "deformed_test", &out, "test")?;
+            let seconds_per_view = json_number(&summary, "seconds_per_view")?;
+            appearance.push(Variant { name, psnr, ssim, moved_psnr, seconds_per_view });
+        }
+        let rest_pred = self.p(&format!("pred_{shape}_rest"));
+        self.render(model, &d, "test", &rest_pred, None)?;
+        let static_moved_psnr = self.eval_moved(&d, "test", &rest_pred, "deformed_test")?;
         Ok(Row {
+            appearance,
+            static_moved_psnr,
             shape: shape.to_string(),
             psnr,
             ssim,
@@ -167,13 +230,44 @@ pub(crate) fn bench_deform(root: &Path, args: &[String]) -> Result<()> {
     println!("| split | PSNR (dB) | SSIM | without the field: PSNR / SSIM | s/view | setup s | max residual (m) |");
     println!("|---|---:|---:|---:|---:|---:|---:|");
     println!("| test (undeformed) | {tp:.2} | {ts:.4} | — | {test_spv:.3} | — | — |");
-    for r in rows {
+    for r in &rows {
         println!(
             "| deformed_test, {} | {:.2} | {:.4} | {:.2} / {:.4} | {:.3} | {:.3} | {:.1e} |",
             r.shape, r.psnr, r.ssim, r.still_psnr, r.still_ssim, r.seconds_per_view, r.setup_seconds, r.max_residual_m
         );
     }
     println!("\ntargets: PSNR ≥ 28 dB and SSIM ≥ 0.92 on both shapes");
+
+    println!("\n## appearance: the lit model, its lighting ignored, and the declared band\n");
+    println!("| split | rendered as | PSNR (dB) | SSIM | moved-region PSNR (dB) | s/view |");
+    println!("|---|---|---:|---:|---:|---:|");
+    for r in &rows {
+        for v in &r.appearance {
+            println!(
+                "| {} | {} | {:.2} | {:.4} | {:.2} | {:.3} |",
+                r.shape, v.name, v.psnr, v.ssim, v.moved_psnr, v.seconds_per_view
+            );
+        }
+        println!("| {} | the rest views over the same pixels | — | — | {:.2} | — |", r.shape, r.static_moved_psnr);
+    }
+
+    // The light turned: the generator's relit truth against the model relit and not.
+    println!("\n## relit: the light turned (yaw, pitch) in the generator and in the model\n");
+    println!("| turn | render | PSNR (dB) | SSIM | s/view |");
+    println!("|---|---|---:|---:|---:|");
+    for turn in ["40,-15", "-60,20"] {
+        let name = format!("relit_{}", turn.replace([',', '-'], "_"));
+        bench.scene(&name, "0", &[&format!("--rotate-light-deg={turn}")])?;
+        let relit = bench.p(&name);
+        let flag = format!("--rotate-light-deg={turn}");
+        for (what, flags) in [("relit", &[flag.as_str()][..]), ("not relit", &[][..])] {
+            let pred = bench.p(&format!("pred_{name}_{}", what.replace(' ', "_")));
+            let summary = bench.render_with(&model, &relit, "test", &pred, None, flags)?;
+            let (p, s) = bench.eval(&relit, "test", &pred)?;
+            println!("| {turn} | {what} | {p:.2} | {s:.4} | {:.3} |", json_number(&summary, "seconds_per_view")?);
+        }
+    }
+    println!("| — | the model at rest against the rest truth | {tp:.2} | {ts:.4} | {test_spv:.3} |");
     Ok(())
 }
 

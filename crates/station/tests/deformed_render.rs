@@ -105,7 +105,10 @@ impl Pressed {
         ]);
         let field = scene.join("displacement.csv");
         assert!(field.is_file() && scene.join("transforms_deformed_test.json").is_file());
-        selvedge(&["train", "--data", s(&scene), "--out", s(&model), "--steps", "300", "--json"]);
+        let train = selvedge(&["train", "--data", s(&scene), "--out", s(&model), "--steps", "300", "--json"]);
+        std::fs::write(dir.path().join("train.json"), train.lines().last().expect("summary")).expect("write");
+        let rest_test = dir.path().join("rest_test");
+        selvedge(&["render", "--model", s(&model), "--data", s(&scene), "--split", "test", "--out", s(&rest_test)]);
         Pressed { dir, scene, model, field }
     }
 
@@ -275,6 +278,62 @@ fn scores_against_ground_truth(fx: &Pressed, r: &Renders) {
     assert!(m_def >= m_still + 2.0, "where the press shows: with the field {m_def:.2} dB, without {m_still:.2} dB");
 }
 
+/// The model was trained lit (the default with a scene.toml): turning its light as the
+/// generator turns its own brings the test views closer to the relit ground truth than
+/// the unturned render; a radiance model refuses to be relit.
+fn relit_views_follow_the_moved_light(fx: &Pressed) {
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fx.path("train.json")).expect("train summary")).expect("JSON");
+    assert_eq!(summary["appearance"], "lit", "{summary}");
+    assert!(summary["lighting_fit"]["points"][0].as_u64().is_some_and(|n| n > 100), "{summary}");
+    let relit = fx.path("relit_scene");
+    // The light swung to the other side and up (measured at 96², 300 steps: relit
+    // 28.6 dB, not relit 22.2 dB, the rest views at rest 29.9 dB).
+    let turn = "-60,20";
+    selvedge(&[
+        "scene",
+        "--out",
+        s(&relit),
+        "--res",
+        "96",
+        "--train-views",
+        "0",
+        "--test-views",
+        "3",
+        "--rotate-light-deg",
+        turn,
+    ]);
+    let (relit_r, plain_r) = (fx.path("relit"), fx.path("unrelit"));
+    let base = ["render", "--model", s(&fx.model), "--data", s(&relit), "--split", "test"];
+    selvedge(&[&base[..], &["--out", s(&relit_r), "--rotate-light-deg", turn]].concat());
+    selvedge(&[&base[..], &["--out", s(&plain_r)]].concat());
+    let (p_relit, _) = eval(&relit, "test", &relit_r);
+    let (p_plain, _) = eval(&relit, "test", &plain_r);
+    let (p_rest, _) = eval(&fx.scene, "test", &fx.path("rest_test"));
+    eprintln!(
+        "light turned {turn}: relit {p_relit:.2} dB, not relit {p_plain:.2} dB (rest views at rest {p_rest:.2} dB)"
+    );
+    assert!(p_relit > p_plain + 3.0, "relit {p_relit:.2} dB vs not relit {p_plain:.2} dB against the relit truth");
+    assert!(p_relit > p_rest - 2.5, "relit {p_relit:.2} dB, the model at rest {p_rest:.2} dB");
+    // A radiance model has no lighting to turn.
+    let radiance = fx.path("radiance.safetensors");
+    selvedge(&["train", "--data", s(&fx.scene), "--out", s(&radiance), "--steps", "2", "--appearance", "radiance"]);
+    let e = failure(&[
+        "render",
+        "--model",
+        s(&radiance),
+        "--data",
+        s(&relit),
+        "--out",
+        s(&fx.path("x")),
+        "--rotate-light-deg",
+        turn,
+    ]);
+    assert!(e.contains("radiance") && e.contains("--appearance lit"), "{e}");
+    let e = failure(&[&base[..], &["--out", s(&fx.path("x")), "--rotate-light-deg", "40"]].concat());
+    assert!(e.contains("YAW,PITCH"), "{e}");
+}
+
 /// Errors name the file at fault.
 fn errors_name_the_file(fx: &Pressed) {
     let bare = fx.path("bare");
@@ -321,5 +380,6 @@ fn pressed_tapestry_matches_its_ground_truth() {
     let renders = gpu_renders(&fx, deformed);
     window_frames(&fx, &renders);
     scores_against_ground_truth(&fx, &renders);
+    relit_views_follow_the_moved_light(&fx);
     errors_name_the_file(&fx);
 }

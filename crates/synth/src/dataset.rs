@@ -42,6 +42,8 @@ pub struct TapestryOptions {
     /// When given, also render split `deformed_test`: the test cameras looking at the
     /// sheet displaced by this field (sheet frame, on top of the rest folds).
     pub displacement: Option<DisplacementField>,
+    /// The light every view is rendered under (a moved light gives relit ground truth).
+    pub lighting: Lighting,
 }
 
 impl Default for TapestryOptions {
@@ -53,12 +55,14 @@ impl Default for TapestryOptions {
             seed: 0,
             samples_per_pixel_side: 4,
             displacement: None,
+            lighting: Lighting::default(),
         }
     }
 }
 
 impl TapestryOptions {
-    /// Checks the ranges: resolution 1..=8192, samples per side 1..=32.
+    /// Checks the ranges: resolution 1..=8192, samples per side 1..=32, a unit light
+    /// direction and non-negative light.
     pub fn validate(&self) -> Result<(), SynthError> {
         if !(1..=8192).contains(&self.resolution) {
             return Err(SynthError::option("resolution", format!("must be in 1..=8192 (found {})", self.resolution)));
@@ -68,6 +72,16 @@ impl TapestryOptions {
                 "samples_per_pixel_side",
                 format!("must be in 1..=32 (found {})", self.samples_per_pixel_side),
             ));
+        }
+        let l = &self.lighting;
+        if !(l.direction.is_finite() && (l.direction.length() - 1.0).abs() < 1e-6) {
+            return Err(SynthError::option(
+                "lighting.direction",
+                format!("must be a unit vector (found {})", l.direction),
+            ));
+        }
+        if !(l.ambient.is_finite() && l.diffuse.is_finite() && l.ambient >= 0.0 && l.diffuse >= 0.0) {
+            return Err(SynthError::option("lighting", "ambient and diffuse must be finite and ≥ 0".to_string()));
         }
         Ok(())
     }
@@ -210,7 +224,8 @@ pub fn transform_matrix(camera: &Camera) -> [[f64; 4]; 4] {
 }
 
 /// The renderer for the synthetic tapestry with `seed`'s folds and `displacement` on top,
-/// tessellated finely enough for `rig`'s pixel size.
+/// tessellated finely enough for `rig`'s pixel size, under the default light (set
+/// `lighting` on the result to move it).
 pub fn tapestry_renderer(
     scene: &SceneSpec,
     folds: &Folds,
@@ -255,7 +270,8 @@ pub fn generate_tapestry(options: &TapestryOptions, out_dir: &Path) -> Result<Ge
 
     let rig = ViewRig::for_sheet(sheet, options.resolution);
     let spp = options.samples_per_pixel_side;
-    let renderer = tapestry_renderer(&scene, &folds, &rig, options.seed, spp, None)?;
+    let mut renderer = tapestry_renderer(&scene, &folds, &rig, options.seed, spp, None)?;
+    renderer.lighting = options.lighting;
     let aabb = scene_aabb(sheet, &renderer.surface);
     let train = rig.train_cameras(options.train_views, options.seed);
     let test = rig.test_cameras(options.test_views, options.seed);
@@ -267,7 +283,8 @@ pub fn generate_tapestry(options: &TapestryOptions, out_dir: &Path) -> Result<Ge
     let mesh_max_error_m = renderer.surface.max_mesh_deviation();
     drop(renderer);
     if let Some(d) = &options.displacement {
-        let deformed = tapestry_renderer(&scene, &folds, &rig, options.seed, spp, Some(d.clone()))?;
+        let mut deformed = tapestry_renderer(&scene, &folds, &rig, options.seed, spp, Some(d.clone()))?;
+        deformed.lighting = options.lighting;
         splits.push(write_split(&deformed, out_dir, "deformed_test", &test, rig.camera_angle_x, aabb)?);
     }
 

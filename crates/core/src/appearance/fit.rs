@@ -35,6 +35,20 @@ pub struct LightingFitOptions {
     /// λ of the smoothness prior on the second band (per compared pair), for
     /// [`LightingModel::Quadratic`].
     pub smoothness: f64,
+    /// For [`LightingModel::Tangent`]: the share f of the irradiance at the sheet normal n₀
+    /// that does not fall as the normal turns away from n₀, E = E₀ (f + (1 − f) n·n₀) +
+    /// g·n (1: all ambient, 0: all from a light along n₀). The rest pose cannot tell
+    /// (docs/benchmarks.md "Lighting fit"); it decides how much brighter a relit sheet
+    /// gets as the light swings towards its normal. 0.5, the middle, by default.
+    pub ambient_fraction: f64,
+    /// Only points whose four grid neighbours are within this log-colour ratio take part
+    /// (away from the design's edges, which coarse views blur into shading-like ramps).
+    pub flat_log_ratio: f64,
+    /// Prior standard deviation of the relative change of irradiance per unit of normal
+    /// tilt, d ln E / dn (0.5: a light about 30° off the sheet normal with as much
+    /// ambient): a direction the data hardly see stays near no change instead of
+    /// following noise.
+    pub slope_prior: f64,
     /// Fit each colour channel's lighting shape on its own (a coloured light) instead of
     /// one shape for all three (white light, the default: three times the data, and the
     /// design's colours cannot leak into the lighting).
@@ -55,6 +69,9 @@ impl Default for LightingFitOptions {
             smoothness: 1e-4,
             edge_log_ratio: 0.03,
             coloured: false,
+            ambient_fraction: 0.5,
+            flat_log_ratio: 0.15,
+            slope_prior: 0.5,
         }
     }
 }
@@ -67,7 +84,8 @@ impl Default for LightingFitOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum LightingModel {
-    /// E = E₀ + g · n with g perpendicular to n₀: 2 numbers per channel.
+    /// E = E₀ + g · n with g perpendicular to n₀ fitted (2 numbers per channel), the part
+    /// along n₀ set by [`LightingFitOptions::ambient_fraction`].
     Tangent,
     /// E = E₀ + g · n, any g (the l ≤ 1 bands): 3 numbers per channel.
     Linear,
@@ -77,27 +95,35 @@ pub enum LightingModel {
 
 impl LightingModel {
     /// The fitted directions as combinations of the SH2 basis, with their prior weights.
-    fn rows(self, n0: DVec3, smoothness: f64) -> Vec<([f64; SH2_COEFFS], f64)> {
+    fn rows(self, n0: DVec3, smoothness: f64, slope_prior: f64) -> Vec<([f64; SH2_COEFFS], Prior)> {
         // k·(v·n) = ρ_1 Y_1 + ρ_2 Y_2 + ρ_3 Y_3 with Y_1 = −k y, Y_2 = k z, Y_3 = −k x.
         let linear = |v: DVec3| {
             let mut row = [0.0; SH2_COEFFS];
             row[1] = -v.y;
             row[2] = v.z;
             row[3] = -v.x;
-            (row, 0.0)
+            row
         };
         match self {
             LightingModel::Tangent => {
                 let t1 = n0.any_orthonormal_vector();
-                vec![linear(t1), linear(n0.cross(t1))]
+                let g = Prior::Gaussian(slope_prior);
+                vec![(linear(t1), g), (linear(n0.cross(t1)), g)]
             }
-            LightingModel::Linear => vec![linear(DVec3::X), linear(DVec3::Y), linear(DVec3::Z)],
+            LightingModel::Linear => {
+                [DVec3::X, DVec3::Y, DVec3::Z].iter().map(|v| (linear(*v), Prior::Gaussian(slope_prior))).collect()
+            }
             LightingModel::Quadratic => (1..SH2_COEFFS)
                 .map(|k| {
                     let mut row = [0.0; SH2_COEFFS];
                     row[k] = 1.0;
                     let l = f64::from(SH2_BAND[k]);
-                    (row, if SH2_BAND[k] >= 2 { smoothness * (l * (l + 1.0)).powi(2) } else { 0.0 })
+                    let prior = if SH2_BAND[k] >= 2 {
+                        Prior::Smooth(smoothness * (l * (l + 1.0)).powi(2))
+                    } else {
+                        Prior::Gaussian(slope_prior)
+                    };
+                    (row, prior)
                 })
                 .collect(),
         }
@@ -183,8 +209,8 @@ pub fn fit_lighting(
         .iter()
         .map(|o| o.normal.dot(if o.back { -sheet_n } else { sheet_n }).clamp(-1.0, 1.0).acos().to_degrees())
         .fold(0.0, f64::max);
-    let rows = options.model.rows(sheet_n, options.smoothness);
-    let pairs = pairs(&obs);
+    let rows = options.model.rows(sheet_n, options.smoothness, options.slope_prior);
+    let pairs = pairs(&obs, options.flat_log_ratio);
     let mut coefficients = [[0.0f32; 3]; SH2_COEFFS];
     let mut rms = [0.0; 3];
     let mut back_to_front = [1.0; 3];
@@ -197,12 +223,21 @@ pub fn fit_lighting(
                 .ok_or(LightingFitError::Singular { channel: set[0] })
         })
         .collect::<Result<Vec<_>, _>>()?;
+    let ambient = options.ambient_fraction.clamp(0.0, 1.0);
     for c in 0..3 {
-        let rho = shapes[if options.coloured { c } else { 0 }];
+        let mut rho = shapes[if options.coloured { c } else { 0 }];
+        if options.model == LightingModel::Tangent {
+            // E/scale = Y_0 (f + (1 − f) n·n₀) + the fitted tangent part: the same at n₀.
+            let y0 = sh2_basis(sheet_n)[0];
+            let v = (1.0 - ambient) * y0 / 0.488_602_511_902_919_9 * sheet_n;
+            rho[0] = ambient;
+            rho[1] -= v.y;
+            rho[2] += v.z;
+            rho[3] -= v.x;
+        }
         let (alpha, r) = side_scales(&obs, c, &rho);
         let scale = alpha[0].exp();
-        coefficients[0][c] = scale as f32;
-        for k in 1..SH2_COEFFS {
+        for k in 0..SH2_COEFFS {
             coefficients[k][c] = (scale * rho[k]) as f32;
         }
         rms[c] = r;
@@ -292,16 +327,46 @@ fn observe(frames: &[Frame], rest: &RestSheet, o: &LightingFitOptions) -> (Vec<O
 /// Neighbour offsets (grid steps along s and along t) whose colour ratios are compared.
 const PAIR_STEPS: [usize; 3] = [1, 2, 4];
 
+/// k of the l = 1 basis functions (Y_1 = −k y, Y_2 = k z, Y_3 = −k x).
+const SH1_SCALE: f64 = 0.488_602_511_902_919_9;
+
+/// The prior on one fitted direction of the lighting.
+#[derive(Debug, Clone, Copy)]
+enum Prior {
+    /// A fixed weight per compared pair (the smoothness prior of band 2).
+    Smooth(f64),
+    /// A Gaussian prior on d ln E / dn with this standard deviation, weighed against the
+    /// noise of the pair differences.
+    Gaussian(f64),
+}
+
 /// Pairs of observations on the same side `PAIR_STEPS` apart along s or t.
-fn pairs(obs: &[Observation]) -> Vec<(u32, u32)> {
+fn pairs(obs: &[Observation], flat_log_ratio: f64) -> Vec<(u32, u32)> {
     let index: std::collections::HashMap<(usize, usize, bool), u32> =
         obs.iter().enumerate().map(|(k, o)| ((o.node.0, o.node.1, o.back), k as u32)).collect();
+    // A point is flat when its four grid neighbours differ from it by at most
+    // `flat_log_ratio` in every channel: away from the design's edges, which a coarse view
+    // blurs into ramps that would pass for shading.
+    let flat: Vec<bool> = obs
+        .iter()
+        .map(|o| {
+            let (i, j) = o.node;
+            let near = [(i.wrapping_sub(1), j), (i + 1, j), (i, j.wrapping_sub(1)), (i, j + 1)];
+            near.iter().all(|q| match index.get(&(q.0, q.1, o.back)) {
+                Some(&m) => (0..3).all(|c| (obs[m as usize].log_rgb[c] - o.log_rgb[c]).abs() <= flat_log_ratio),
+                None => false,
+            })
+        })
+        .collect();
     let mut out = Vec::new();
     for (k, o) in obs.iter().enumerate() {
+        if !flat[k] {
+            continue;
+        }
         let (i, j) = o.node;
         for d in PAIR_STEPS {
             for q in [(i + d, j), (i, j + d)] {
-                if let Some(&m) = index.get(&(q.0, q.1, o.back)) {
+                if let Some(&m) = index.get(&(q.0, q.1, o.back)).filter(|m| flat[**m as usize]) {
                     out.push((k as u32, m));
                 }
             }
@@ -320,7 +385,7 @@ fn fit_channel(
     obs: &[Observation],
     pairs: &[(u32, u32)],
     channels: &[usize],
-    rows: &[([f64; SH2_COEFFS], f64)],
+    rows: &[([f64; SH2_COEFFS], Prior)],
     huber: f64,
 ) -> Option<[f64; SH2_COEFFS]> {
     const P: usize = SH2_COEFFS - 1;
@@ -337,7 +402,32 @@ fn fit_channel(
             f
         })
         .collect();
-    let prior: Vec<f64> = rows.iter().take(m).map(|(_, w)| w * (pairs.len() * channels.len()) as f64).collect();
+    // The spread of the pair differences (mostly the design's texture between flat
+    // points): the noise level the Gaussian prior on a direction is weighed against.
+    let mut spread: Vec<f64> = pairs
+        .iter()
+        .flat_map(|&(p, q)| {
+            channels.iter().map(move |&c| (obs[p as usize].log_rgb[c] - obs[q as usize].log_rgb[c]).abs())
+        })
+        .collect();
+    let noise = if spread.is_empty() {
+        1.0
+    } else {
+        let mid = spread.len() / 2;
+        let (_, median, _) = spread.select_nth_unstable_by(mid, f64::total_cmp);
+        1.4826 * *median
+    };
+    let prior: Vec<f64> = rows
+        .iter()
+        .take(m)
+        .map(|(_, p)| match *p {
+            Prior::Smooth(w) => w * (pairs.len() * channels.len()) as f64,
+            Prior::Gaussian(tau) => {
+                let theta_tau = tau * y0 / SH1_SCALE;
+                (noise * noise / (theta_tau * theta_tau)).max(1e-12)
+            }
+        })
+        .collect();
     let energy = |th: &[f64; P], k: usize| y0 + (0..m).map(|a| th[a] * features[k][a]).sum::<f64>();
     let residual = |th: &[f64; P], &(p, q): &(u32, u32), c: usize| -> Option<f64> {
         let (ep, eq) = (energy(th, p as usize), energy(th, q as usize));
@@ -582,10 +672,11 @@ mod tests {
         for a in 0..2 {
             assert!((got[a] - want[a]).abs() < 0.1 * want[a].abs() + 0.02, "axis {a}: {got:?} vs {want:?}");
         }
-        // The design's tiles do not leak into the lighting: the tangent model has no
-        // component along the sheet normal, and the colours stay as they were (grey).
+        // The part along the sheet normal is the prior's: half of E₀ at n₀ falls with
+        // cos θ; and the design's colours do not leak into the white light.
         let c = fit.lighting.coefficients;
-        assert_eq!(c[2], [0.0; 3]);
+        let e0 = fit.lighting.irradiance(DVec3::Z)[1];
+        assert!((c[2][1] as f64 * 0.488_602_5 - 0.5 * e0).abs() < 1e-3 * e0, "{c:?}");
         for k in [1, 3] {
             assert!((c[k][0] / c[0][0] - c[k][1] / c[0][1]).abs() < 0.05, "{c:?}");
         }

@@ -4,13 +4,14 @@
 //! offset it names) says where the sheet is.
 
 use crate::output::print_json;
-use anyhow::{Context, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::deform::{BandMeasurement, MapStats, RestSheet};
 use selvedge_core::render::RenderOptions;
 use selvedge_display::headless::{render_split, GpuViews};
+use selvedge_types::scene::DisplacementField;
 use selvedge_types::{Clock, MonotonicClock};
 use std::path::PathBuf;
 
@@ -37,6 +38,21 @@ pub struct RenderArgs {
     /// command says so and renders on the CPU.
     #[arg(long)]
     pub gpu: bool,
+    /// Show a lit model (`train --appearance lit`) with the room's light turned by
+    /// YAW,PITCH degrees (about +y, after about +x; `selvedge scene --rotate-light-deg`
+    /// renders the same turn as ground truth): every point of the sheet is shaded anew.
+    /// Renders on the CPU.
+    #[arg(long, value_name = "YAW,PITCH", allow_hyphen_values = true)]
+    pub rotate_light_deg: Option<super::flags::LightTurn>,
+    /// Render a lit model as `radiance` (its lighting ignored: the rest shading moves with
+    /// the texture), to compare the two appearances on the same model; `lit` insists on
+    /// a lit model.
+    #[arg(long, value_enum)]
+    pub appearance: Option<super::train::AppearanceArg>,
+    /// Deform with the band scene.toml declares even where the trained density reaches
+    /// further (by default the wider measured band is used; a warning names both).
+    #[arg(long)]
+    pub declared_band: bool,
     /// Print one JSON line per view and a summary.
     #[arg(long)]
     pub json: bool,
@@ -82,11 +98,52 @@ pub struct RenderSummary {
 
 /// Runs the command.
 pub fn run(a: RenderArgs) -> Result<RenderSummary> {
-    let model = checkpoint::load(&a.model)?;
+    let mut model = checkpoint::load(&a.model)?;
+    match a.appearance {
+        Some(super::train::AppearanceArg::Radiance) => model.lighting = None,
+        Some(super::train::AppearanceArg::Lit) if model.lighting.is_none() => bail!(
+            "{}: --appearance lit, but the model has the radiance appearance (no lighting); train it with --appearance lit",
+            a.model.display()
+        ),
+        _ => {}
+    }
+    let band_of = |rest: &RestSheet| {
+        let (wide, m) = model.fit_band(rest);
+        if a.declared_band {
+            (rest.clone(), m)
+        } else {
+            (wide, m)
+        }
+    };
+    let relit = match a.rotate_light_deg {
+        Some(turn) => Some(
+            model
+                .lighting
+                .ok_or_else(|| {
+                    anyhow!(
+                        "{}: --rotate-light-deg needs a lit model, and this one has the radiance appearance \
+                         (no lighting to turn); train it with --appearance lit",
+                        a.model.display()
+                    )
+                })?
+                .rotated(turn.rotation()),
+        ),
+        None => None,
+    };
     let deformation = match &a.displacement {
         Some(p) => {
             let (rest, field) = RestSheet::with_field(&a.data, p)?;
-            Some((p.clone(), (model.fit_band(&rest), field)))
+            Some((p.clone(), (band_of(&rest), field)))
+        }
+        None if relit.is_some() => {
+            // Relit at rest: the sheet's normals come from the rest sheet, undeformed.
+            let scene = a.data.join("scene.toml");
+            if !scene.is_file() {
+                bail!("{}: not found; --rotate-light-deg needs the sheet of the dataset", scene.display());
+            }
+            let (_, rest) = RestSheet::from_scene_file(&scene)?;
+            let (w, h) = (rest.sheet().width_m, rest.sheet().height_m);
+            Some((PathBuf::from("(none: relit at rest)"), (band_of(&rest), DisplacementField::zeros(2, 2, w, h)?)))
         }
         None => None,
     };
@@ -94,14 +151,24 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         .with_context(|| format!("loading cameras of split {:?} of {}", a.split, a.data.display()))?;
     let clock = MonotonicClock::new();
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let opts = RenderOptions::default();
+    let opts = RenderOptions { lighting: relit, ..RenderOptions::default() };
     let setup_start = clock.now();
     let map = match &deformation {
         Some((p, ((rest, band), field))) => Some((p, rest.deform(field, &p.display().to_string())?, band)),
         None => None,
     };
-    let sampler = map.as_ref().map(|(_, m, _)| model.deformed_sampler(m));
-    let gpu = if a.gpu {
+    let sampler = map.as_ref().map(|(_, m, _)| {
+        let s = model.deformed_sampler(m);
+        if relit.is_some() {
+            s.with_every_normal()
+        } else {
+            s
+        }
+    });
+    if a.gpu && relit.is_some() {
+        eprintln!("note: a relit view renders on the CPU (the GPU kernel reshades deformed samples only)");
+    }
+    let gpu = if a.gpu && relit.is_none() {
         match selvedge_display::gpu::GpuContext::new() {
             Ok(ctx) => {
                 let renderer = selvedge_display::gpu::GpuRenderer::new(&ctx)?;
@@ -174,7 +241,12 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
             summary.renderer,
             summary.seconds_per_view,
             summary.samples_per_ray,
-            if summary.deformed.is_some() { ", deformed" } else { "" }
+            match (&summary.deformed, relit) {
+                (_, Some(_)) if a.displacement.is_some() => ", deformed and relit",
+                (_, Some(_)) => ", relit",
+                (Some(_), None) => ", deformed",
+                (None, None) => "",
+            }
         );
     }
     Ok(summary)

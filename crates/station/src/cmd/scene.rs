@@ -5,7 +5,7 @@
 use crate::output::print_json;
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use selvedge_synth::{generate_tapestry, tapestry_scene, DisplacementShape, TapestryOptions};
+use selvedge_synth::{generate_tapestry, tapestry_scene, DisplacementShape, Lighting, TapestryOptions};
 use selvedge_types::scene::DisplacementField;
 use std::path::PathBuf;
 
@@ -42,6 +42,10 @@ pub struct SceneArgs {
     /// also written as `displacement.csv` in the output folder.
     #[arg(long, value_name = "SHAPE")]
     pub displacement_shape: Option<DisplacementShape>,
+    /// Render every view with the light turned by YAW,PITCH degrees (about +y, after
+    /// about +x): relit ground truth for `selvedge render --rotate-light-deg`.
+    #[arg(long, value_name = "YAW,PITCH", allow_hyphen_values = true)]
+    pub rotate_light_deg: Option<super::flags::LightTurn>,
     /// Print a JSON summary.
     #[arg(long)]
     pub json: bool,
@@ -66,12 +70,17 @@ pub fn run(a: SceneArgs) -> Result<()> {
         }
         (None, None) => None,
     };
+    let mut lighting = Lighting::default();
+    if let Some(turn) = a.rotate_light_deg {
+        lighting.direction = (turn.rotation() * lighting.direction).normalize();
+    }
     let opts = TapestryOptions {
         resolution: a.res,
         train_views: a.train_views,
         test_views: a.test_views,
         seed: a.seed,
         displacement,
+        lighting,
         ..TapestryOptions::default()
     };
     let summary =
