@@ -144,7 +144,7 @@ fn train(scene: &Path, out: &Path, plan: &DemoPlan, seed: u64) -> Result<TrainOu
         eprintln!("warning: no held-out PSNR during training: {problem}");
     }
     let TrainingSetup { data, mut model, holdout, .. } = setup;
-    let fit = super::train::dataset_lighting(&data, Some(super::train::AppearanceArg::Lit))?;
+    let fit = super::train::dataset_lighting(&data, None)?;
     if let Some(f) = &fit {
         eprintln!(
             "  lighting fitted over {} sheet points (rest normals within {:.0}° of the sheet's)",

@@ -58,7 +58,8 @@ pub enum AppearanceArg {
 }
 
 /// The lighting for `data` as `wanted` asks: fitted for `lit`, none for `radiance`, and
-/// for no choice fitted when the dataset has a scene.toml (else none, with a note).
+/// for no choice fitted when the dataset has a scene.toml (else, or when the views do not
+/// show enough of the sheet to fit it, none, with a note).
 pub fn dataset_lighting(data: &Dataset, wanted: Option<AppearanceArg>) -> Result<Option<LightingFit>> {
     let opts = LightingFitOptions::default();
     match wanted {
@@ -71,6 +72,10 @@ pub fn dataset_lighting(data: &Dataset, wanted: Option<AppearanceArg>) -> Result
                     "note: {} not found: training the radiance appearance (deformed views keep the rest shading)",
                     p.display()
                 );
+                Ok(None)
+            }
+            Err(e @ DatasetLightingError::Fit { .. }) => {
+                eprintln!("warning: {e}; training the radiance appearance (deformed views keep the rest shading)");
                 Ok(None)
             }
             Err(e) => Err(e.into()),
