@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use selvedge_core::appearance::Appearance;
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::deform::{DeformError, RestSheet};
@@ -92,8 +93,20 @@ pub struct StationSetup {
 impl StationSetup {
     /// Loads the model, the starting camera, the sheet and its solver.
     pub fn load(config: StationConfig) -> Result<Self, StationError> {
-        let model = checkpoint::load(&config.model.path)
+        let mut model = checkpoint::load(&config.model.path)
             .map_err(|e| StationError::Model { path: config.model.path.clone(), message: e.to_string() })?;
+        match config.model.appearance {
+            Some(Appearance::Radiance) => model.lighting = None,
+            Some(Appearance::Lit) if model.lighting.is_none() => {
+                return Err(StationError::Model {
+                    path: config.model.path.clone(),
+                    message: "model.appearance = \"lit\", but the model has the radiance appearance (no lighting); \
+                              train it with --appearance lit"
+                        .into(),
+                })
+            }
+            _ => {}
+        }
         let data = &config.dataset;
         let cams = Dataset::load_cameras_only(&data.path, &data.split)
             .map_err(|e| StationError::Dataset { path: data.path.clone(), message: e.to_string() })?;

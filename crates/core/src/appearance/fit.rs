@@ -402,32 +402,6 @@ fn fit_channel(
             f
         })
         .collect();
-    // The spread of the pair differences (mostly the design's texture between flat
-    // points): the noise level the Gaussian prior on a direction is weighed against.
-    let mut spread: Vec<f64> = pairs
-        .iter()
-        .flat_map(|&(p, q)| {
-            channels.iter().map(move |&c| (obs[p as usize].log_rgb[c] - obs[q as usize].log_rgb[c]).abs())
-        })
-        .collect();
-    let noise = if spread.is_empty() {
-        1.0
-    } else {
-        let mid = spread.len() / 2;
-        let (_, median, _) = spread.select_nth_unstable_by(mid, f64::total_cmp);
-        1.4826 * *median
-    };
-    let prior: Vec<f64> = rows
-        .iter()
-        .take(m)
-        .map(|(_, p)| match *p {
-            Prior::Smooth(w) => w * (pairs.len() * channels.len()) as f64,
-            Prior::Gaussian(tau) => {
-                let theta_tau = tau * y0 / SH1_SCALE;
-                (noise * noise / (theta_tau * theta_tau)).max(1e-12)
-            }
-        })
-        .collect();
     let energy = |th: &[f64; P], k: usize| y0 + (0..m).map(|a| th[a] * features[k][a]).sum::<f64>();
     let residual = |th: &[f64; P], &(p, q): &(u32, u32), c: usize| -> Option<f64> {
         let (ep, eq) = (energy(th, p as usize), energy(th, q as usize));
@@ -436,75 +410,105 @@ fn fit_channel(
         }
         Some((obs[p as usize].log_rgb[c] - obs[q as usize].log_rgb[c]) - (ep.ln() - eq.ln()))
     };
-    let huber_cost = |r: f64| if r.abs() <= huber { 0.5 * r * r } else { huber * (r.abs() - 0.5 * huber) };
-    let cost = |th: &[f64; P]| -> Option<f64> {
-        let mut s = 0.0;
+    // The noise the Gaussian prior on a direction is weighed against: the robust spread
+    // of the pair residuals (first from no shading at all, then from the first fit's).
+    let spread = |th: &[f64; P]| -> Option<f64> {
+        let mut r = Vec::with_capacity(pairs.len() * channels.len());
         for pr in pairs {
             for &c in channels {
-                s += huber_cost(residual(th, pr, c)?);
+                r.push(residual(th, pr, c)?.abs());
             }
         }
-        for a in 0..m {
-            s += 0.5 * prior[a] * th[a] * th[a];
+        if r.is_empty() {
+            return Some(1.0);
         }
-        Some(s)
+        let mid = r.len() / 2;
+        let (_, median, _) = r.select_nth_unstable_by(mid, f64::total_cmp);
+        Some((1.4826 * *median).max(1e-6))
     };
+    let huber_cost = |r: f64| if r.abs() <= huber { 0.5 * r * r } else { huber * (r.abs() - 0.5 * huber) };
     let mut theta = [0.0f64; P];
-    let mut current = cost(&theta)?;
-    let mut mu = 1e-3;
-    for _ in 0..ITERATIONS {
-        let mut jtj = [[0.0f64; P]; P];
-        let mut jtr = [0.0f64; P];
-        for pr in pairs {
-            let (p, q) = (pr.0 as usize, pr.1 as usize);
-            let (ep, eq) = (energy(&theta, p), energy(&theta, q));
-            let mut j = [0.0f64; P];
-            for a in 0..m {
-                j[a] = -(features[p][a] / ep - features[q][a] / eq);
+    for _pass in 0..2 {
+        let noise = spread(&theta)?;
+        let prior: Vec<f64> = rows
+            .iter()
+            .take(m)
+            .map(|(_, p)| match *p {
+                Prior::Smooth(w) => w * (pairs.len() * channels.len()) as f64,
+                Prior::Gaussian(tau) => {
+                    let theta_tau = tau * y0 / SH1_SCALE;
+                    (noise * noise / (theta_tau * theta_tau)).max(1e-12)
+                }
+            })
+            .collect();
+        let cost = |th: &[f64; P]| -> Option<f64> {
+            let mut s = 0.0;
+            for pr in pairs {
+                for &c in channels {
+                    s += huber_cost(residual(th, pr, c)?);
+                }
             }
-            for &c in channels {
-                let r = residual(&theta, pr, c)?;
-                let w = if r.abs() <= huber { 1.0 } else { huber / r.abs() };
+            for a in 0..m {
+                s += 0.5 * prior[a] * th[a] * th[a];
+            }
+            Some(s)
+        };
+        let mut current = cost(&theta)?;
+        let mut mu = 1e-3;
+        for _ in 0..ITERATIONS {
+            let mut jtj = [[0.0f64; P]; P];
+            let mut jtr = [0.0f64; P];
+            for pr in pairs {
+                let (p, q) = (pr.0 as usize, pr.1 as usize);
+                let (ep, eq) = (energy(&theta, p), energy(&theta, q));
+                let mut j = [0.0f64; P];
                 for a in 0..m {
-                    jtr[a] += w * j[a] * r;
-                    for b in 0..m {
-                        jtj[a][b] += w * j[a] * j[b];
+                    j[a] = -(features[p][a] / ep - features[q][a] / eq);
+                }
+                for &c in channels {
+                    let r = residual(&theta, pr, c)?;
+                    let w = if r.abs() <= huber { 1.0 } else { huber / r.abs() };
+                    for a in 0..m {
+                        jtr[a] += w * j[a] * r;
+                        for b in 0..m {
+                            jtj[a][b] += w * j[a] * j[b];
+                        }
                     }
                 }
             }
-        }
-        for a in 0..P {
-            if a < m {
-                jtj[a][a] += prior[a];
-                jtr[a] += prior[a] * theta[a];
-            } else {
-                jtj[a][a] = 1.0;
-            }
-        }
-        let mut accepted = false;
-        for _ in 0..12 {
-            let mut damped = jtj;
             for a in 0..P {
-                damped[a][a] += mu * jtj[a][a].max(1e-12);
+                if a < m {
+                    jtj[a][a] += prior[a];
+                    jtr[a] += prior[a] * theta[a];
+                } else {
+                    jtj[a][a] = 1.0;
+                }
             }
-            let rhs: Vec<f64> = jtr.iter().map(|v| -v).collect();
-            let delta = solve_symmetric(&damped, &rhs)?;
-            let mut trial = theta;
-            for a in 0..m {
-                trial[a] += delta[a];
+            let mut accepted = false;
+            for _ in 0..12 {
+                let mut damped = jtj;
+                for a in 0..P {
+                    damped[a][a] += mu * jtj[a][a].max(1e-12);
+                }
+                let rhs: Vec<f64> = jtr.iter().map(|v| -v).collect();
+                let delta = solve_symmetric(&damped, &rhs)?;
+                let mut trial = theta;
+                for a in 0..m {
+                    trial[a] += delta[a];
+                }
+                if let Some(tc) = cost(&trial).filter(|tc| *tc <= current) {
+                    let gain = current - tc;
+                    theta = trial;
+                    current = tc;
+                    mu = (mu * 0.3).max(1e-9);
+                    accepted = gain > 1e-10 * current.max(1e-12);
+                    break;
+                }
+                mu *= 10.0;
             }
-            if let Some(tc) = cost(&trial).filter(|tc| *tc <= current) {
-                let gain = current - tc;
-                theta = trial;
-                current = tc;
-                mu = (mu * 0.3).max(1e-9);
-                accepted = gain > 1e-10 * current.max(1e-12);
+            if !accepted {
                 break;
             }
-            mu *= 10.0;
-        }
-        if !accepted {
-            break;
         }
     }
     let mut rho = [0.0; SH2_COEFFS];
@@ -615,9 +619,11 @@ mod tests {
             band_m: 0.03,
             rest_offset: None,
         };
-        let k = std::f64::consts::TAU / 0.3;
+        // Fold wavelengths incommensurate with the 5 cm tiles (a design whose edges sat at
+        // the same fold phase everywhere would bias any edge-avoiding sampling).
+        let (kx, ky) = (std::f64::consts::TAU / 0.37, std::f64::consts::TAU / 0.29);
         let folds = DisplacementField::from_fn(121, 121, 1.0, 1.0, |s, t| {
-            [0.0, 0.0, 0.008 * (k * s).cos() + 0.006 * (k * t + 1.0).cos()]
+            [0.0, 0.0, 0.009 * (kx * s).cos() + 0.006 * (ky * t + 1.0).cos()]
         })
         .expect("field");
         let rest = RestSheet::new(&sheet, Some(folds)).expect("rest");

@@ -161,11 +161,19 @@ impl crate::NerfModel {
     /// renderers never evaluate the rest (under deformation too, the occupancy grid is
     /// looked up at the canonical point), so faint haze the grid culls leaves no ghost.
     pub fn fit_band(&self, rest: &RestSheet) -> (RestSheet, BandMeasurement) {
-        let shown = |points: &[Vec3]| -> Vec<f32> {
-            let sigma = self.density_at(points);
-            points.iter().zip(sigma).map(|(p, s)| if self.occupancy.is_occupied(*p) { s } else { 0.0 }).collect()
-        };
-        fit_band(&shown, rest, BandOptions::default())
+        fit_band(&|points: &[Vec3]| self.shown_density(points), rest, BandOptions::default())
+    }
+
+    /// The band this model shows around `rest` ([`measure_band`], default options),
+    /// without widening anything or warning: for a render that keeps the declared band.
+    pub fn measure_band(&self, rest: &RestSheet) -> BandMeasurement {
+        measure_band(&|points: &[Vec3]| self.shown_density(points), rest, BandOptions::default())
+    }
+
+    /// Density at `points` where the occupancy grid lets the renderers see it, else 0.
+    fn shown_density(&self, points: &[Vec3]) -> Vec<f32> {
+        let sigma = self.density_at(points);
+        points.iter().zip(sigma).map(|(p, s)| if self.occupancy.is_occupied(*p) { s } else { 0.0 }).collect()
     }
 }
 

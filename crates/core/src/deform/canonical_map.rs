@@ -87,15 +87,10 @@ impl FabricPoint {
         self.rotation().transpose() * d
     }
 
-    /// A canonical surface normal carried to the world, normalize(F⁻ᵀ n).
+    /// A canonical surface normal carried to the world, normalize(F⁻ᵀ n)
+    /// ([`crate::appearance::deformed_normal`]).
     pub fn normal_to_world(&self, n: DVec3) -> DVec3 {
-        let m = self.gradient.inverse().transpose() * n;
-        let l = m.length();
-        if l > 0.0 && l.is_finite() {
-            m / l
-        } else {
-            n
-        }
+        crate::appearance::deformed_normal(self.gradient, n)
     }
 }
 

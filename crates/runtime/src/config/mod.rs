@@ -72,7 +72,7 @@ impl Default for StationConfig {
     fn default() -> Self {
         StationConfig {
             devices: DevicesConfig::default(),
-            model: ModelConfig { path: PathBuf::from("../out/demo/model.safetensors") },
+            model: ModelConfig { path: PathBuf::from("../out/demo/model.safetensors"), appearance: None },
             dataset: DatasetConfig { path: PathBuf::from("../out/demo/scene"), split: "test".into(), view: 0 },
             physics: PhysicsConfig::default(),
             force: ForceConfig::default(),
@@ -120,6 +120,10 @@ pub struct DevicesConfig {
 pub struct ModelConfig {
     /// The checkpoint (safetensors).
     pub path: PathBuf,
+    /// `"radiance"` shows a lit model with its lighting ignored (the rest shading moves
+    /// with the texture); `"lit"` insists on a lit model. Absent: as the model was trained.
+    #[serde(default)]
+    pub appearance: Option<selvedge_core::appearance::Appearance>,
 }
 
 /// `[dataset]`.

@@ -33,6 +33,10 @@ fn errors_name_the_file_and_the_key() {
     assert!(e.contains("step"), "{e}");
     let e = parse("[physics.network.update]\nrate = -1.0\n").map(|_| ()).unwrap_err().to_string();
     assert!(e.contains("physics.network.update.rate"), "{e}");
+    let e = parse("[model]\npath = \"m.safetensors\"\nappearance = \"glossy\"\n").map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("glossy") && e.contains("appearance"), "{e}");
+    let c = parse("[model]\npath = \"m.safetensors\"\nappearance = \"radiance\"\n").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(c.model.appearance, Some(selvedge_core::appearance::Appearance::Radiance));
 }
 
 #[test]

@@ -108,11 +108,10 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         _ => {}
     }
     let band_of = |rest: &RestSheet| {
-        let (wide, m) = model.fit_band(rest);
         if a.declared_band {
-            (rest.clone(), m)
+            (rest.clone(), model.measure_band(rest))
         } else {
-            (wide, m)
+            model.fit_band(rest)
         }
     };
     let relit = match a.rotate_light_deg {

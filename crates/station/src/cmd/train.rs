@@ -218,13 +218,21 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
         print_json(&summary)?;
     } else {
         eprintln!(
-            "trained {} steps in {:.1} s ({:.2} M samples/s, {:.0} k rays/s, {} parameters){}; wrote {}",
+            "trained {} steps in {:.1} s ({:.2} M samples/s, {:.0} k rays/s, {} parameters){}; {}; wrote {}",
             summary.steps,
             summary.seconds,
             summary.samples_per_second / 1e6,
             summary.rays_per_second / 1e3,
             summary.parameters,
             final_psnr.map(|p| format!(", held-out PSNR {p:.2} dB")).unwrap_or_default(),
+            match &summary.lighting_fit {
+                Some(f) => format!(
+                    "lit: lighting fitted over {} sheet points (rest normals within {:.0}°)",
+                    f.points[0] + f.points[1],
+                    f.normal_spread_deg
+                ),
+                None => "radiance appearance".to_string(),
+            },
             a.out.display()
         );
     }
