@@ -47,11 +47,6 @@ impl SheetLighting {
         SheetLighting { coefficients }
     }
 
-    /// Whether every coefficient is finite.
-    pub fn is_finite(&self) -> bool {
-        self.coefficients.iter().flatten().all(|v| v.is_finite())
-    }
-
     /// E(n) per channel at unit normal `n` (not clamped: see [`Self::floor`]).
     pub fn irradiance(&self, n: DVec3) -> [f64; 3] {
         let y = sh2_basis(n);

@@ -70,12 +70,6 @@ impl Reshading {
         Reshading { fitted, shown, relit: shown != fitted }
     }
 
-    /// Whether the shown lighting differs from the fitted one (then every sample on the
-    /// sheet changes, deformed or not).
-    pub fn is_relit(&self) -> bool {
-        self.relit
-    }
-
     /// The per-channel factor for a sample seen along world direction `dir_world` whose
     /// canonical point has rest normal `n_rest` (world axes, seen along the canonical
     /// direction `dir_canonical`) and whose normal is now `n_now`. Each normal is turned
