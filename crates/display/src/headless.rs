@@ -86,6 +86,35 @@ pub fn render_split(
     gpu: Option<&GpuViews<'_>>,
     out: &Path,
     opts: &RenderOptions,
+    on_view: impl FnMut(&ViewWritten),
+) -> Result<SplitRendered, SplitError> {
+    let mut stats = MapStats::default();
+    let mut done = render_frames(
+        frames,
+        out,
+        |camera| {
+            Ok(match (sampler, gpu) {
+                (_, Some(g)) => g.renderer.render(g.ctx, model, g.model, g.deformation, camera, opts)?,
+                (Some(s), None) => {
+                    let d = model.render_deformed(camera, s, opts);
+                    stats.merge(&d.stats);
+                    d.view
+                }
+                (None, None) => model.render_view(camera, opts),
+            })
+        },
+        on_view,
+    )?;
+    done.map_stats = stats;
+    Ok(done)
+}
+
+/// Renders every frame of a split with `render` (any renderer: the NeRF, the baked
+/// surface) into `out/<name>.png`, calling `on_view` after each.
+pub fn render_frames(
+    frames: &[CameraFrame],
+    out: &Path,
+    mut render: impl FnMut(&selvedge_types::Camera) -> Result<RenderedView, SplitError>,
     mut on_view: impl FnMut(&ViewWritten),
 ) -> Result<SplitRendered, SplitError> {
     let clock = MonotonicClock::new();
@@ -93,15 +122,7 @@ pub fn render_split(
     let mut done = SplitRendered::default();
     for f in frames {
         let t0 = clock.now();
-        let view = match (sampler, gpu) {
-            (_, Some(g)) => g.renderer.render(g.ctx, model, g.model, g.deformation, &f.camera, opts)?,
-            (Some(s), None) => {
-                let d = model.render_deformed(&f.camera, s, opts);
-                done.map_stats.merge(&d.stats);
-                d.view
-            }
-            (None, None) => model.render_view(&f.camera, opts),
-        };
+        let view = render(&f.camera)?;
         let seconds = clock.now().seconds_since(t0);
         let path = out.join(format!("{}.png", f.name));
         save_view(&view, &path).map_err(|source| SplitError::Write { path: path.clone(), source })?;

@@ -24,6 +24,8 @@ enum Command {
     Train(cmd::train::TrainArgs),
     /// Render every view of a dataset split with a trained model.
     Render(cmd::render::RenderArgs),
+    /// Bake a trained model onto its sheet's surface for the surface renderer.
+    Bake(cmd::bake::BakeArgs),
     /// Score rendered views against a split's images (PSNR, SSIM).
     Eval(cmd::eval::EvalArgs),
     /// Signal filters over CSV streams (One Euro).
@@ -87,6 +89,7 @@ fn main() -> ExitCode {
         Command::Scene(a) => cmd::scene::run(a),
         Command::Train(a) => cmd::train::run(a).map(|_| ()),
         Command::Render(a) => cmd::render::run(a).map(|_| ()),
+        Command::Bake(a) => cmd::bake::run(a).map(|_| ()),
         Command::Eval(a) => cmd::eval::run(a).map(|_| ()),
         Command::Filter(a) => cmd::filter::run(a),
         Command::Hid(a) => cmd::hid::run(a),

@@ -373,6 +373,64 @@ fn errors_name_the_file(fx: &Pressed) {
     assert!(e.contains("narrow.csv") && e.contains("width"), "{e}");
 }
 
+/// The model baked onto its sheet and drawn by the surface renderer scores close to the
+/// NeRF itself against the ground truth, at rest and pressed.
+fn baked_surface_scores_like_the_nerf(fx: &Pressed, r: &Renders) {
+    let sheet = fx.path("sheet.safetensors");
+    // Coarser and from fewer directions than the defaults, to keep the test short
+    // (measured: 29.97 dB at rest with the defaults, 22 s).
+    let out = selvedge(&[
+        "bake",
+        "--model",
+        s(&fx.model),
+        "--data",
+        s(&fx.scene),
+        "--out",
+        s(&sheet),
+        "--texels-per-m",
+        "120",
+        "--max-views",
+        "8",
+        "--json",
+    ]);
+    let bake: serde_json::Value = serde_json::from_str(out.lines().last().expect("summary")).expect("JSON");
+    assert!(bake["bytes"].as_u64().is_some_and(|b| b > 1000) && bake["fabric_fraction"].as_f64() > Some(0.3), "{bake}");
+    let base =
+        ["render", "--renderer", "surface", "--surface", s(&sheet), "--model", s(&fx.model), "--data", s(&fx.scene)];
+    let (rest, pressed) = (fx.path("surface_rest"), fx.path("surface_pressed"));
+    selvedge(&[&base[..], &["--split", "test", "--out", s(&rest)]].concat());
+    selvedge(
+        &[&base[..], &["--split", "deformed_test", "--out", s(&pressed), "--displacement", s(&fx.field)]].concat(),
+    );
+    let (p_rest, ssim_rest) = eval(&fx.scene, "test", &rest);
+    let (p_nerf, ssim_nerf) = eval(&fx.scene, "test", &fx.path("rest_test"));
+    let (p_def, _) = eval(&fx.scene, "deformed_test", &pressed);
+    let (p_nerf_def, _) = eval(&fx.scene, "deformed_test", &r.deformed);
+    eprintln!(
+        "baked surface: {p_rest:.2} dB / {ssim_rest:.4} at rest (NeRF {p_nerf:.2} / {ssim_nerf:.4}), \
+         {p_def:.2} dB pressed (NeRF {p_nerf_def:.2}); bake {bake}"
+    );
+    assert!(p_rest > p_nerf - 1.0 && ssim_rest > ssim_nerf - 0.01, "at rest {p_rest:.2} dB vs the NeRF's {p_nerf:.2}");
+    assert!(p_def > p_nerf_def - 1.0, "pressed {p_def:.2} dB vs the NeRF's {p_nerf_def:.2}");
+    let no_sheet = ["render", "--renderer", "surface", "--model", s(&fx.model), "--data", s(&fx.scene)];
+    let e = failure(&[&no_sheet[..], &["--out", s(&fx.path("x"))]].concat());
+    assert!(e.contains("--surface"), "{e}");
+    let e = failure(&[
+        "render",
+        "--renderer",
+        "surface",
+        "--surface",
+        s(&fx.model),
+        "--model",
+        s(&fx.model),
+        "--data",
+        s(&fx.scene),
+        "--out",
+        s(&fx.path("x")),
+    ]);
+    assert!(e.contains("selvedge bake"), "{e}");
+}
+
 #[test]
 fn pressed_tapestry_matches_its_ground_truth() {
     let fx = Pressed::make();
@@ -380,6 +438,7 @@ fn pressed_tapestry_matches_its_ground_truth() {
     let renders = gpu_renders(&fx, deformed);
     window_frames(&fx, &renders);
     scores_against_ground_truth(&fx, &renders);
+    baked_surface_scores_like_the_nerf(&fx, &renders);
     relit_views_follow_the_moved_light(&fx);
     errors_name_the_file(&fx);
 }

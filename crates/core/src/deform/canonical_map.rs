@@ -300,17 +300,25 @@ impl<'a> SheetDeformation<'a> {
         SampleMap::Static
     }
 
-    fn fabric_point(&self, sol: &InPlane, c: f64) -> FabricPoint {
-        let u = &sol.u;
-        let u_sheet = DVec3::from_array(u.value);
+    /// F = ∂x/∂X in world axes at material point (s, t) (constant across the band): the
+    /// forward map's gradient, which a renderer that draws the deformed sheet directly
+    /// (the baked surface) uses as the inverse map's [`FabricPoint::gradient`].
+    pub fn gradient_at(&self, s: f64, t: f64) -> DMat3 {
+        let u = self.u.sample_with_gradient(s, t);
+        let rest = if self.rest.rest_in_plane { self.rest.rest_sample(s, t) } else { zero_sample() };
+        self.gradient_of(&u, &rest)
+    }
+
+    /// F in world axes from the displacement's and rest offset's samples at one point.
+    fn gradient_of(&self, u: &FieldSample, rest: &FieldSample) -> DMat3 {
         let has_gradient = u.d_ds.iter().chain(&u.d_dt).any(|v| *v != 0.0);
-        let gradient = if has_gradient {
+        if has_gradient {
             // ∂u/∂(A, B) = ∂u/∂(s, t) · ∂(s, t)/∂(A, B), A, B the canonical in-plane
             // coordinates (s, t) + r_in(s, t).
             let du_ds = DVec3::from_array(u.d_ds);
             let du_dt = DVec3::from_array(u.d_dt);
             let (du_da, du_db) = if self.rest.rest_in_plane {
-                let r = &sol.rest;
+                let r = rest;
                 let k =
                     DMat2::from_cols(DVec2::new(1.0 + r.d_ds[0], r.d_ds[1]), DVec2::new(r.d_dt[0], 1.0 + r.d_dt[1]))
                         .inverse();
@@ -322,7 +330,13 @@ impl<'a> SheetDeformation<'a> {
             self.rest.frame.matrix_to_world(f_sheet)
         } else {
             DMat3::IDENTITY
-        };
+        }
+    }
+
+    fn fabric_point(&self, sol: &InPlane, c: f64) -> FabricPoint {
+        let u = &sol.u;
+        let u_sheet = DVec3::from_array(u.value);
+        let gradient = self.gradient_of(u, &sol.rest);
         let displacement_world = if u_sheet == DVec3::ZERO { DVec3::ZERO } else { self.rest.frame.q * u_sheet };
         FabricPoint {
             material: [sol.p.x, sol.p.y],

@@ -149,4 +149,26 @@ impl NerfModel {
         let (ds, cs) = counts.iter().fold((0, 0), |(a, b), (d, c)| (a + d, b + c));
         (records, ds, cs)
     }
+
+    /// Renders arbitrary rays of the static scene, each whole or inside its distance
+    /// range (e.g. short segments through the sheet, which a bake samples the field
+    /// along): straight-alpha RGBA and expected distance per ray, in order, with the
+    /// batched machinery of [`NerfModel::render_view`] (rayon over chunks of rays).
+    pub fn render_rays(&self, rays: &[(Ray, Option<(f32, f32)>)], opts: &RenderOptions) -> Vec<([f32; 4], f32)> {
+        let mut out = vec![([0.0; 4], 0.0); rays.len()];
+        out.par_chunks_mut(TILE).zip(rays.par_chunks(TILE)).for_each_init(TileScratch::default, |s, (out, chunk)| {
+            let (mut rgba, mut depth) = (std::mem::take(&mut s.rgba), std::mem::take(&mut s.depth));
+            rgba.clear();
+            rgba.resize(4 * chunk.len(), 0.0);
+            depth.clear();
+            depth.resize(chunk.len(), 0.0);
+            self.render_pixels(chunk, opts, &self.static_sampler(), s, &mut rgba, &mut depth);
+            for (r, o) in out.iter_mut().enumerate() {
+                *o = ([rgba[4 * r], rgba[4 * r + 1], rgba[4 * r + 2], rgba[4 * r + 3]], depth[r]);
+            }
+            s.rgba = rgba;
+            s.depth = depth;
+        });
+        out
+    }
 }

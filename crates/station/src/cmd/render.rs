@@ -53,9 +53,25 @@ pub struct RenderArgs {
     /// further (by default the wider measured band is used; a warning names both).
     #[arg(long)]
     pub declared_band: bool,
+    /// Which renderer draws the views: the radiance field (the reference), or its baked
+    /// surface (`selvedge bake`; give it with --surface).
+    #[arg(long, value_enum, default_value_t = RendererArg::Nerf)]
+    pub renderer: RendererArg,
+    /// The baked sheet the surface renderer draws (`selvedge bake --out`).
+    #[arg(long, value_name = "SHEET.safetensors")]
+    pub surface: Option<PathBuf>,
     /// Print one JSON line per view and a summary.
     #[arg(long)]
     pub json: bool,
+}
+
+/// The renderers a view can be drawn with.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RendererArg {
+    /// The radiance field, marched per ray (the reference).
+    Nerf,
+    /// The baked surface, drawn as a displaced mesh.
+    Surface,
 }
 
 /// How a deformed render went.
@@ -98,6 +114,9 @@ pub struct RenderSummary {
 
 /// Runs the command.
 pub fn run(a: RenderArgs) -> Result<RenderSummary> {
+    if a.renderer == RendererArg::Surface {
+        return run_surface(&a);
+    }
     let mut model = checkpoint::load(&a.model)?;
     match a.appearance {
         Some(super::train::AppearanceArg::Radiance) => model.lighting = None,
@@ -246,6 +265,85 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
                 (Some(_), None) => ", deformed",
                 (None, None) => "",
             }
+        );
+    }
+    Ok(summary)
+}
+
+/// `render --renderer surface`: the baked sheet drawn by the CPU reference renderer.
+fn run_surface(a: &RenderArgs) -> Result<RenderSummary> {
+    let Some(path) = &a.surface else {
+        bail!("--renderer surface needs --surface SHEET.safetensors (make one with `selvedge bake`)");
+    };
+    if a.gpu {
+        eprintln!("note: the surface renderer draws on the CPU here (its wgpu pipeline is not built yet)");
+    }
+    let mut baked = selvedge_surface::file::load(path)?;
+    match a.appearance {
+        Some(super::train::AppearanceArg::Radiance) => baked.lighting = None,
+        Some(super::train::AppearanceArg::Lit) if baked.lighting.is_none() => {
+            bail!("{}: --appearance lit, but the bake has the radiance appearance (no lighting)", path.display())
+        }
+        _ => {}
+    }
+    let lighting = match a.rotate_light_deg {
+        Some(turn) => Some(
+            baked
+                .lighting
+                .ok_or_else(|| {
+                    anyhow!("{}: --rotate-light-deg needs a lit bake (no lighting to turn)", path.display())
+                })?
+                .rotated(turn.rotation()),
+        ),
+        None => None,
+    };
+    let field = match &a.displacement {
+        Some(p) => {
+            let f = DisplacementField::load(p)?;
+            let sheet = baked.rest.sheet();
+            f.check_extent(sheet.width_m, sheet.height_m, &p.display().to_string())?;
+            Some((p.clone(), f))
+        }
+        None => None,
+    };
+    let map = match &field {
+        Some((p, f)) => Some(baked.rest.deform(f, &p.display().to_string())?),
+        None => None,
+    };
+    let cams = Dataset::load_cameras_only(&a.data, &a.split)
+        .with_context(|| format!("loading cameras of split {:?} of {}", a.split, a.data.display()))?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let opts = selvedge_surface::SurfaceOptions { lighting };
+    let mesh = selvedge_surface::SheetMesh::new(&baked, map.as_ref());
+    let mut printed = Ok(());
+    let done = selvedge_display::headless::render_frames(
+        &cams.frames,
+        &a.out,
+        |camera| Ok(selvedge_surface::render_mesh(&baked, &mesh, camera, map.as_ref(), &opts)),
+        |v| {
+            if a.json && printed.is_ok() {
+                printed = print_json(v);
+            }
+        },
+    )?;
+    printed?;
+    let summary = RenderSummary {
+        views: done.views,
+        seconds_per_view: done.seconds_per_view,
+        samples_per_ray: 0.0,
+        renderer: "surface (cpu)".to_string(),
+        deformed: None,
+    };
+    if a.json {
+        print_json(&summary)?;
+    } else {
+        eprintln!(
+            "rendered {} views of {} to {} on the surface renderer, CPU ({:.3} s/view{})",
+            summary.views,
+            path.display(),
+            a.out.display(),
+            summary.seconds_per_view,
+            if map.is_some() { ", deformed" } else { "" }
         );
     }
     Ok(summary)
