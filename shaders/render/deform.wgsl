@@ -1,6 +1,46 @@
 // The deformation: the world → canonical map of a deformed sheet (selvedge-core
 // deform/canonical_map.rs) and the rotation of F = R S that turns the view direction
-// (deform/polar.rs). Part of the render kernel; see params.wgsl.
+// (deform/polar.rs). Part of the render kernel (see params.wgsl) and of the surface
+// shader (shaders/surface/): a module that joins it declares `deform: DeformParams` and
+// `field_nodes: array<vec4<f32>>`.
+
+// The deformation, written when it changes (ignored unless `deformed == 1`).
+struct DeformParams {
+    // Sheet-frame origin and the fabric band's half-thickness along the normal.
+    origin: vec3<f32>,
+    band: f32,
+    // World directions of the sheet axes: columns s, t and the normal n.
+    axes: mat3x3<f32>,
+    // Sheet width and height, the edge margin (the band strip beyond each edge), and
+    // the sheet size max(width, height).
+    sheet_width: f32,
+    sheet_height: f32,
+    edge_margin: f32,
+    sheet_size: f32,
+    // Deformed (1) or static (0); a rest offset is present; the rest offset moves points
+    // in plane; the rest offset or the displacement moves points in plane.
+    deformed: u32,
+    has_rest: u32,
+    rest_in_plane: u32,
+    any_in_plane: u32,
+    // The rest offset's and the displacement's node grids in `field_nodes`.
+    rest_grid: NodeGrid,
+    u_grid: NodeGrid,
+    // Newton acceptance rate with the displacement; solve tolerance (m); largest residual
+    // of a resolved point (m); acceptance rate of the rest offset alone.
+    accept_rate: f32,
+    tolerance: f32,
+    max_residual: f32,
+    rest_accept_rate: f32,
+}
+
+// A bilinear field's nodes in `field_nodes`: nx × ny of them from `first`, s fastest.
+struct NodeGrid {
+    nx: u32,
+    ny: u32,
+    first: u32,
+    _pad: u32,
+}
 
 // Most iterations of the in-plane solve (canonical_map.rs MAX_ITERATIONS).
 const MAX_SOLVE_ITERATIONS: u32 = 60u;

@@ -9,7 +9,9 @@
 //   params.wgsl  constants, the uniforms, the bindings and per-invocation scratch;
 //   grid.wgsl    the scene box and the occupancy grid;
 //   field.wgsl   the hash encoding and both MLPs;
-//   deform.wgsl  the world → canonical map of a deformed sheet and the polar rotation;
+//   deform.wgsl  the deformation's uniform, the world → canonical map of a deformed
+//                sheet and the polar rotation (shared with shaders/surface/);
+//   shading.wgsl a lit model's reshading (shared with shaders/surface/);
 //   march.wgsl   the `march` and `resolve` entry points.
 //
 // Deformed scenes (`deform.deformed == 1`): lattice points in the cells marked as
@@ -108,44 +110,6 @@ struct RenderParams {
     job_count: u32,
 }
 
-// The deformation, written when it changes (ignored unless `deformed == 1`).
-struct DeformParams {
-    // Sheet-frame origin and the fabric band's half-thickness along the normal.
-    origin: vec3<f32>,
-    band: f32,
-    // World directions of the sheet axes: columns s, t and the normal n.
-    axes: mat3x3<f32>,
-    // Sheet width and height, the edge margin (the band strip beyond each edge), and
-    // the sheet size max(width, height).
-    sheet_width: f32,
-    sheet_height: f32,
-    edge_margin: f32,
-    sheet_size: f32,
-    // Deformed (1) or static (0); a rest offset is present; the rest offset moves points
-    // in plane; the rest offset or the displacement moves points in plane.
-    deformed: u32,
-    has_rest: u32,
-    rest_in_plane: u32,
-    any_in_plane: u32,
-    // The rest offset's and the displacement's node grids in `field_nodes`.
-    rest_grid: NodeGrid,
-    u_grid: NodeGrid,
-    // Newton acceptance rate with the displacement; solve tolerance (m); largest residual
-    // of a resolved point (m); acceptance rate of the rest offset alone.
-    accept_rate: f32,
-    tolerance: f32,
-    max_residual: f32,
-    rest_accept_rate: f32,
-}
-
-// A bilinear field's nodes in `field_nodes`: nx × ny of them from `first`, s fastest.
-struct NodeGrid {
-    nx: u32,
-    ny: u32,
-    first: u32,
-    _pad: u32,
-}
-
 // One hash-grid level: its resolution, its first entry in `table`, its entries, and
 // whether it is indexed densely (1) or hashed (0).
 struct GridLevel {
@@ -184,6 +148,13 @@ struct GridLevel {
 // Ray jobs (pixel, bitcast range start, bitcast range end, ranged (1) or whole (0)),
 // read when `params.job_count > 0` (a ray cache's repairs and re-marches).
 @group(0) @binding(12) var<storage, read> jobs: array<vec4<u32>>;
+
+// SH2 coefficient `k` (rgb) of a lit model's lighting, which shading.wgsl reads through
+// this: stored after the MLP weights at `params.lighting_offset`.
+fn lighting_coefficient(k: u32) -> vec3<f32> {
+    let c = params.lighting_offset + 3u * k;
+    return vec3<f32>(weights[c], weights[c + 1u], weights[c + 2u]);
+}
 
 // Per-invocation scratch, declared once at module scope: function-local arrays in the
 // helpers below would be allocated anew on every sample on some compilers (llvmpipe's

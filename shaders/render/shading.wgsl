@@ -1,14 +1,14 @@
 // Reshading a lit model's samples at their deformed normal (appearance/shading.rs): the
 // trained radiance times E(n_now) / E(n_rest) in linear light, E the model's SH2 lighting
-// (appearance/lighting.rs) stored after the MLP weights at `params.lighting_offset`.
-// Part of the render kernel; see params.wgsl.
+// (appearance/lighting.rs), whose coefficient k the joining module gives as
+// `lighting_coefficient(k)`. Part of the render kernel (see params.wgsl) and of the
+// surface shader (shaders/surface/).
 
 // Largest factor a sample may get (shading.rs: MAX_FACTOR).
 const MAX_SHADING_FACTOR: f32 = 8.0;
 
 // E(n) per channel at unit normal `n`.
 fn irradiance(n: vec3<f32>) -> vec3<f32> {
-    let o = params.lighting_offset;
     let x = n.x;
     let y = n.y;
     let z = n.z;
@@ -24,8 +24,7 @@ fn irradiance(n: vec3<f32>) -> vec3<f32> {
     b[8] = 0.54627422 * (x * x - y * y);
     var e = vec3<f32>(0.0);
     for (var k = 0u; k < 9u; k++) {
-        let c = o + 3u * k;
-        e += b[k] * vec3<f32>(weights[c], weights[c + 1u], weights[c + 2u]);
+        e += b[k] * lighting_coefficient(k);
     }
     return e;
 }
@@ -56,8 +55,7 @@ fn deformed_normal(f: mat3x3<f32>, n: vec3<f32>) -> vec3<f32> {
 fn reshade(rgb: vec3<f32>, n_rest: vec3<f32>, dir_c: vec3<f32>, n_now: vec3<f32>, dir: vec3<f32>) -> vec3<f32> {
     let a = select(n_rest, -n_rest, dot(n_rest, dir_c) > 0.0);
     let b = select(n_now, -n_now, dot(n_now, dir) > 0.0);
-    let o = params.lighting_offset;
-    let mean = 0.28209479 * vec3<f32>(weights[o], weights[o + 1u], weights[o + 2u]);
+    let mean = 0.28209479 * lighting_coefficient(0u);
     let floor_e = 0.01 * max(abs(mean), vec3<f32>(1e-6));
     let k = clamp(max(irradiance(b), floor_e) / max(irradiance(a), floor_e), vec3<f32>(0.0), vec3<f32>(MAX_SHADING_FACTOR));
     return linear_to_srgb(srgb_to_linear(rgb) * k);

@@ -33,6 +33,64 @@ macro_rules! render_kernel {
 
 render_kernel!("params.wgsl", "grid.wgsl", "field.wgsl", "deform.wgsl", "shading.wgsl", "march.wgsl");
 
+/// Declares the surface shader's parts once: [`SURFACE_PARTS`] and [`SURFACE_WGSL`].
+macro_rules! surface_shader {
+    ($($file:literal),+ $(,)?) => {
+        /// The surface shader's files (under `shaders/`), in the order they are joined:
+        /// its own and the deformation and shading parts it shares with the render kernel.
+        pub const SURFACE_PARTS: &[ShaderPart<'static>] = &[$(ShaderPart {
+            path: concat!("shaders/", $file),
+            source: include_str!(concat!("../../../shaders/", $file)),
+        }),+];
+        /// The surface shader's WGSL: [`SURFACE_PARTS`] joined into one module.
+        pub const SURFACE_WGSL: &str = concat!($(include_str!(concat!("../../../shaders/", $file))),+);
+    };
+}
+
+surface_shader!("surface/params.wgsl", "render/deform.wgsl", "render/shading.wgsl", "surface/sheet.wgsl");
+
+/// What the surface shader is called in messages about the joined module.
+pub const SURFACE_WGSL_PATH: &str = "shaders/surface/*.wgsl";
+
+/// `SurfaceParams` of the surface shader (surface/params.wgsl): the camera, the texel
+/// lattice and the mesh, one uniform per view.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct SurfaceParams {
+    /// World → clip, column-major.
+    pub view_proj: [[f32; 4]; 4],
+    /// Camera centre.
+    pub eye: [f32; 3],
+    /// Deformed (1) or at rest (0).
+    pub deformed: u32,
+    /// First texel node (s, t).
+    pub grid_min: [f32; 2],
+    /// Last texel node (s, t).
+    pub grid_max: [f32; 2],
+    /// Texel nodes along s.
+    pub grid_nu: u32,
+    /// Texel nodes along t.
+    pub grid_nv: u32,
+    /// Mesh nodes along s.
+    pub mesh_nx: u32,
+    /// Mesh nodes along t.
+    pub mesh_ny: u32,
+    /// The sheet normal (world).
+    pub normal: [f32; 3],
+    /// Floor of |d_c·n̂| in the opacity law.
+    pub min_cos: f32,
+    /// SH coefficients per channel.
+    pub sh_coeffs: u32,
+    /// A lit bake (1) or a radiance one (0).
+    pub lit: u32,
+    /// Unused.
+    pub _pad0: u32,
+    /// Unused.
+    pub _pad1: u32,
+    /// The lighting's SH2 coefficients (rgb, w unused).
+    pub lighting: [[f32; 4]; 9],
+}
+
 /// What the render kernel is called in messages about the joined module.
 pub const RENDER_WGSL_PATH: &str = "shaders/render/*.wgsl";
 
@@ -308,6 +366,17 @@ mod tests {
             let src = std::fs::read_to_string(&path).expect("read");
             parse(&src, &path.display().to_string());
         }
+        let surface = wgsl_in("shaders/surface");
+        for path in &surface {
+            let name = format!("shaders/surface/{}", path.file_name().expect("name").to_string_lossy());
+            let part = SURFACE_PARTS.iter().find(|p| p.path == name).unwrap_or_else(|| panic!("{name} not joined"));
+            assert_eq!(&std::fs::read_to_string(path).expect("read"), part.source, "{name}");
+        }
+        assert_eq!(SURFACE_WGSL, SURFACE_PARTS.iter().map(|p| p.source).collect::<String>());
+        let module = validate_parts(SURFACE_WGSL_PATH, SURFACE_PARTS).unwrap_or_else(|e| panic!("{e}"));
+        for entry in ["vs_main", "fs_main"] {
+            assert!(module.entry_points.iter().any(|e| e.name == entry), "the surface shader has no {entry}");
+        }
         let parts = wgsl_in("shaders/render");
         assert_eq!(parts.len(), RENDER_PARTS.len(), "shaders/render/ holds a file RENDER_PARTS does not join");
         for path in parts {
@@ -399,6 +468,19 @@ mod tests {
         check_struct(&module, "DeformParams", std::mem::size_of::<DeformParams>(), &rust);
         let node_grid = members!(NodeGrid; nx, ny, first, _pad);
         check_struct(&module, "NodeGrid", std::mem::size_of::<NodeGrid>(), &node_grid);
+    }
+
+    #[test]
+    fn surface_params_mirror_matches_the_wgsl_struct() {
+        let module = parse(SURFACE_WGSL, SURFACE_WGSL_PATH);
+        let rust = members!(SurfaceParams; view_proj, eye, deformed, grid_min, grid_max, grid_nu, grid_nv,
+            mesh_nx, mesh_ny, normal, min_cos, sh_coeffs, lit, _pad0, _pad1, lighting);
+        check_struct(&module, "SurfaceParams", std::mem::size_of::<SurfaceParams>(), &rust);
+        // The deformation's uniform is the render kernel's, joined from the same file.
+        let deform = members!(DeformParams; origin, band, axes, sheet_width, sheet_height, edge_margin,
+            sheet_size, deformed, has_rest, rest_in_plane, any_in_plane, rest_grid, u_grid, accept_rate,
+            tolerance, max_residual, rest_accept_rate);
+        check_struct(&module, "DeformParams", std::mem::size_of::<DeformParams>(), &deform);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! points go through the world → canonical map. A new displacement of the same grid
 //! rewrites the buffers in place (DESIGN §6: per frame only what changed is written).
 
-use selvedge_core::deform::{DeformedSampler, SlopeBounds, RESIDUAL_TOLERANCE};
+use selvedge_core::deform::{DeformedSampler, RestSheet, SheetDeformation, SlopeBounds, RESIDUAL_TOLERANCE};
 use selvedge_types::scene::DisplacementField;
 
 use super::context::{GpuContext, GpuError};
@@ -23,6 +23,8 @@ pub struct GpuDeformation {
     pub(crate) marked: wgpu::Buffer,
     nodes_len: usize,
     marked_len: usize,
+    /// Deformed (1) or the canonical scene (0), as the uniform says.
+    pub(crate) deformed: u32,
 }
 
 fn contraction_rate(lipschitz: f64) -> f32 {
@@ -57,7 +59,14 @@ type Contents = (DeformParams, Vec<[f32; 4]>, Vec<u32>);
 
 /// The uniform, node and mask contents of `sampler`'s deformation.
 fn contents(sampler: &DeformedSampler<'_>) -> Result<Contents, GpuError> {
-    let map = sampler.map();
+    let (params, nodes) = sheet_contents(sampler.map())?;
+    let marked: Vec<u32> = sampler.marked_words().iter().flat_map(|w| [*w as u32, (*w >> 32) as u32]).collect();
+    Ok((params, nodes, marked))
+}
+
+/// The uniform and node contents of a sheet deformation (no occupancy marks: what the
+/// baked surface's vertex and fragment stages read).
+fn sheet_contents(map: &SheetDeformation<'_>) -> Result<(DeformParams, Vec<[f32; 4]>), GpuError> {
     let rest = map.rest();
     let sheet = rest.sheet();
     let u = map.displacement();
@@ -110,8 +119,7 @@ fn contents(sampler: &DeformedSampler<'_>) -> Result<Contents, GpuError> {
         max_residual: (GPU_RESIDUAL_SLACK * RESIDUAL_TOLERANCE * size) as f32,
         rest_accept_rate: rest_rate,
     };
-    let marked: Vec<u32> = sampler.marked_words().iter().flat_map(|w| [*w as u32, (*w >> 32) as u32]).collect();
-    Ok((params, nodes, marked))
+    Ok((params, nodes))
 }
 
 impl GpuDeformation {
@@ -143,7 +151,52 @@ impl GpuDeformation {
         ctx.queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         ctx.queue.write_buffer(&self.nodes, 0, bytemuck::cast_slice(&nodes));
         ctx.queue.write_buffer(&self.marked, 0, bytemuck::cast_slice(&marked));
+        self.deformed = params.deformed;
         Ok(())
+    }
+
+    /// The sheet of `rest` for the baked surface: deformed by `map` (a deformation of the
+    /// same rest sheet), or at rest (`deformed` = 0, the rest offset still applied).
+    pub fn of_sheet(ctx: &GpuContext, rest: &RestSheet, map: Option<&SheetDeformation<'_>>) -> Result<Self, GpuError> {
+        let (params, nodes) = Self::sheet_parts(rest, map)?;
+        Ok(Self::create(ctx, &params, &nodes, &[0u32]))
+    }
+
+    /// Writes a new deformation of the sheet into the same buffers when its node count
+    /// matches (the station's one physics grid), else uploads new ones.
+    pub fn update_sheet(
+        &mut self,
+        ctx: &GpuContext,
+        rest: &RestSheet,
+        map: Option<&SheetDeformation<'_>>,
+    ) -> Result<(), GpuError> {
+        let (params, nodes) = Self::sheet_parts(rest, map)?;
+        if nodes.len() != self.nodes_len {
+            *self = Self::create(ctx, &params, &nodes, &[0u32]);
+            return Ok(());
+        }
+        ctx.queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        ctx.queue.write_buffer(&self.nodes, 0, bytemuck::cast_slice(&nodes));
+        self.deformed = params.deformed;
+        Ok(())
+    }
+
+    fn sheet_parts(
+        rest: &RestSheet,
+        map: Option<&SheetDeformation<'_>>,
+    ) -> Result<(DeformParams, Vec<[f32; 4]>), GpuError> {
+        match map {
+            Some(m) => sheet_contents(m),
+            None => {
+                let sheet = rest.sheet();
+                let zero = DisplacementField::zeros(2, 2, sheet.width_m, sheet.height_m)
+                    .map_err(|e| GpuError::Model(e.to_string()))?;
+                let still = rest.deform(&zero, "rest").map_err(|e| GpuError::Model(e.to_string()))?;
+                let (mut params, nodes) = sheet_contents(&still)?;
+                params.deformed = 0;
+                Ok((params, nodes))
+            }
+        }
     }
 
     fn create(ctx: &GpuContext, params: &DeformParams, nodes: &[[f32; 4]], marked: &[u32]) -> Self {
@@ -158,6 +211,7 @@ impl GpuDeformation {
             marked: init("marked cells", bytemuck::cast_slice(marked), wgpu::BufferUsages::STORAGE | copy),
             nodes_len: nodes.len(),
             marked_len: marked.len(),
+            deformed: params.deformed,
         }
     }
 }

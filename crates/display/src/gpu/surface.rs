@@ -1,0 +1,374 @@
+//! The baked surface drawn by wgpu's render pipeline (`shaders/surface/`): the grid mesh
+//! of a [`BakedSheet`] displaced in the vertex stage by the deformation's field (the
+//! [`GpuDeformation`] of the sheet, rewritten in place per frame), coloured in the
+//! fragment stage from the texels. The same maths as selvedge-surface's CPU reference
+//! (`render_baked`), to ≥ 45 dB.
+
+use bytemuck::Zeroable;
+use selvedge_core::appearance::SheetLighting;
+use selvedge_core::render::RenderedView;
+use selvedge_surface::raster::SheetMesh;
+use selvedge_surface::sheet::MIN_COS;
+use selvedge_surface::BakedSheet;
+use selvedge_types::camera::Camera;
+use wgpu::util::DeviceExt;
+
+use super::context::{GpuContext, GpuError};
+use super::deformation::GpuDeformation;
+use super::renderer::read_bytes;
+use crate::shader_types::{SurfaceParams, SURFACE_WGSL, SURFACE_WGSL_PATH};
+
+/// Colour target: straight-alpha RGBA, f32 (read back exactly).
+const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+/// Distance target: the hit distance per pixel.
+const DISTANCE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
+/// The z-buffer.
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// Near and far planes of the projection, metres (a station's camera is 0.5–5 m away).
+const NEAR_M: f32 = 0.02;
+const FAR_M: f32 = 200.0;
+
+/// The surface pipeline.
+pub struct GpuSurfaceRenderer {
+    pipeline: wgpu::RenderPipeline,
+    layout: wgpu::BindGroupLayout,
+}
+
+/// A baked sheet on the GPU: its texels, the mesh's triangles, the lattice.
+pub struct GpuBakedSheet {
+    texels: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    index_count: u32,
+    base: SurfaceParams,
+    fitted: Option<SheetLighting>,
+}
+
+/// The textures one view size renders into.
+pub struct SurfaceTarget {
+    colour: wgpu::Texture,
+    distance: wgpu::Texture,
+    depth: wgpu::TextureView,
+    width: u32,
+    height: u32,
+}
+
+impl GpuBakedSheet {
+    /// Uploads `sheet` (checked: every texture matches its lattice).
+    pub fn upload(ctx: &GpuContext, sheet: &BakedSheet) -> Result<Self, GpuError> {
+        sheet.check().map_err(GpuError::Model)?;
+        let m = sheet.coefficients();
+        let stride = 2 + 3 * m;
+        let mut texels = Vec::with_capacity(sheet.grid.len() * stride);
+        for k in 0..sheet.grid.len() {
+            texels.push(sheet.height[k]);
+            texels.push(sheet.tau[k]);
+            texels.extend_from_slice(&sheet.colour[k * 3 * m..(k + 1) * 3 * m]);
+        }
+        let limit = ctx.limits.max_storage_buffer_binding_size;
+        if (texels.len() * 4) as u64 > limit {
+            return Err(GpuError::Model(format!(
+                "the bake's {} texels ({} MB) exceed the adapter's {limit}-byte storage binding; bake with fewer --texels-per-m",
+                sheet.grid.len(),
+                texels.len() * 4 / 1_000_000
+            )));
+        }
+        let (nx, ny, _) = SheetMesh::layout(sheet);
+        let mesh = SheetMesh { nx, ny, material: Vec::new(), world: Vec::new() };
+        let indices: Vec<u32> = (0..mesh.triangles()).flat_map(|k| mesh.triangle(k).map(|v| v as u32)).collect();
+        let init = |label, contents: &[u8], usage| {
+            ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+        };
+        let g = &sheet.grid;
+        let mut lighting = [[0f32; 4]; 9];
+        if let Some(l) = &sheet.lighting {
+            for (k, c) in l.coefficients.iter().enumerate() {
+                lighting[k] = [c[0], c[1], c[2], 0.0];
+            }
+        }
+        let normal = sheet.rest.sheet().normal();
+        let base = SurfaceParams {
+            grid_min: [g.s_min as f32, g.t_min as f32],
+            grid_max: [g.s_max as f32, g.t_max as f32],
+            grid_nu: g.nu as u32,
+            grid_nv: g.nv as u32,
+            mesh_nx: nx as u32,
+            mesh_ny: ny as u32,
+            normal: normal.map(|v| v as f32),
+            min_cos: MIN_COS as f32,
+            sh_coeffs: m as u32,
+            lit: u32::from(sheet.lighting.is_some()),
+            lighting,
+            ..Zeroable::zeroed()
+        };
+        Ok(GpuBakedSheet {
+            texels: init("surface texels", bytemuck::cast_slice(&texels), wgpu::BufferUsages::STORAGE),
+            indices: init("surface triangles", bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX),
+            index_count: indices.len() as u32,
+            base,
+            fitted: sheet.lighting,
+        })
+    }
+}
+
+/// World → clip for `camera` (column-major): pixel centres (i + ½, j + ½) land where
+/// [`Camera::ray_through`] casts; depth 0 at [`NEAR_M`], 1 at [`FAR_M`].
+pub fn view_projection(camera: &Camera) -> [[f32; 4]; 4] {
+    let m = &camera.c2w;
+    let rot = glam::Mat3::from_cols(
+        glam::Vec3::new(m[0][0], m[1][0], m[2][0]),
+        glam::Vec3::new(m[0][1], m[1][1], m[2][1]),
+        glam::Vec3::new(m[0][2], m[1][2], m[2][2]),
+    );
+    let w2c_rot = rot.inverse();
+    let eye = camera.position();
+    let w2c = glam::Mat4::from_mat3(w2c_rot) * glam::Mat4::from_translation(-eye);
+    let (w, h) = (camera.width as f32, camera.height as f32);
+    let (n, f) = (NEAR_M, FAR_M);
+    // Rows: x_clip = 2fx/W·X + (1 − 2cx/W)·Z, y_clip = 2fy/H·Y + (2cy/H − 1)·Z,
+    // z_clip = f/(n − f)·Z + n f/(n − f), w_clip = −Z (camera axes, looking down −Z).
+    let proj = glam::Mat4::from_cols(
+        glam::Vec4::new(2.0 * camera.fx / w, 0.0, 0.0, 0.0),
+        glam::Vec4::new(0.0, 2.0 * camera.fy / h, 0.0, 0.0),
+        glam::Vec4::new(1.0 - 2.0 * camera.cx / w, 2.0 * camera.cy / h - 1.0, f / (n - f), -1.0),
+        glam::Vec4::new(0.0, 0.0, n * f / (n - f), 0.0),
+    );
+    (proj * w2c).to_cols_array_2d()
+}
+
+impl GpuSurfaceRenderer {
+    /// Builds the pipeline (naga validates the joined shader here).
+    pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
+        let device = &ctx.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(SURFACE_WGSL_PATH),
+            source: wgpu::ShaderSource::Wgsl(SURFACE_WGSL.into()),
+        });
+        let both = wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT;
+        let entry = |binding, ty| wgpu::BindGroupLayoutEntry { binding, visibility: both, ty, count: None };
+        let uniform = wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        };
+        let storage = wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only: true },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("surface"),
+            entries: &[entry(0, uniform), entry(1, storage), entry(2, uniform), entry(3, storage)],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("surface"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let target = |format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("surface"),
+            layout: Some(&pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[target(COLOUR_FORMAT), target(DISTANCE_FORMAT)],
+            }),
+            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState::default(),
+            multiview_mask: None,
+            cache: None,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Operation(format!("{SURFACE_WGSL_PATH}: {e}")));
+        }
+        Ok(GpuSurfaceRenderer { pipeline, layout })
+    }
+
+    /// Textures for `width`×`height` views (reuse them across frames).
+    pub fn target(&self, ctx: &GpuContext, width: u32, height: u32) -> Result<SurfaceTarget, GpuError> {
+        if width == 0 || height == 0 {
+            return Err(GpuError::Operation("an empty image".into()));
+        }
+        let max = ctx.limits.max_texture_dimension_2d;
+        if width > max || height > max {
+            return Err(GpuError::Operation(format!("{width}×{height} exceeds the adapter's {max}-pixel textures")));
+        }
+        let texture = |label, format, usage| {
+            ctx.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let out = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
+        let depth = texture("surface depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
+        Ok(SurfaceTarget {
+            colour: texture("surface colour", COLOUR_FORMAT, out),
+            distance: texture("surface distance", DISTANCE_FORMAT, out),
+            depth: depth.create_view(&Default::default()),
+            width,
+            height,
+        })
+    }
+
+    /// Draws `camera`'s view of `sheet` into `target` (the camera's size must be the
+    /// target's), deformed as `deformation` says ([`GpuDeformation::of_sheet`] of the
+    /// bake's rest sheet). A relit view is not drawn here (the CPU reference draws it).
+    pub fn draw(
+        &self,
+        ctx: &GpuContext,
+        sheet: &GpuBakedSheet,
+        deformation: &GpuDeformation,
+        target: &SurfaceTarget,
+        camera: &Camera,
+    ) -> Result<(), GpuError> {
+        if (camera.width, camera.height) != (target.width, target.height) {
+            return Err(GpuError::Operation(format!(
+                "a {}×{} camera drawn into a {}×{} target",
+                camera.width, camera.height, target.width, target.height
+            )));
+        }
+        let device = &ctx.device;
+        let params = SurfaceParams {
+            view_proj: view_projection(camera),
+            eye: camera.position().to_array(),
+            deformed: deformation.deformed,
+            ..sheet.base
+        };
+        let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("surface params"),
+            contents: bytemuck::bytes_of(&params),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("surface"),
+            layout: &self.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: sheet.texels.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: deformation.params.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: deformation.nodes.as_entire_binding() },
+            ],
+        });
+        let colour = target.colour.create_view(&Default::default());
+        let distance = target.distance.create_view(&Default::default());
+        let clear = |view| {
+            Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: wgpu::StoreOp::Store,
+                },
+            })
+        };
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("surface") });
+        {
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("surface"),
+                color_attachments: &[clear(&colour), clear(&distance)],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &target.depth,
+                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.set_index_buffer(sheet.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..sheet.index_count, 0, 0..1);
+        }
+        ctx.queue.submit([enc.finish()]);
+        Ok(())
+    }
+
+    /// Draws and reads back one view (straight-alpha RGBA and the hit distance).
+    pub fn render(
+        &self,
+        ctx: &GpuContext,
+        sheet: &GpuBakedSheet,
+        deformation: &GpuDeformation,
+        camera: &Camera,
+    ) -> Result<RenderedView, GpuError> {
+        let target = self.target(ctx, camera.width, camera.height)?;
+        self.draw(ctx, sheet, deformation, &target, camera)?;
+        target.read(ctx)
+    }
+}
+
+impl GpuBakedSheet {
+    /// The lighting the bake was fitted under (`None`: a radiance bake).
+    pub fn lighting(&self) -> Option<SheetLighting> {
+        self.fitted
+    }
+}
+
+impl SurfaceTarget {
+    /// Reads the last drawn view back (waits for the GPU).
+    pub fn read(&self, ctx: &GpuContext) -> Result<RenderedView, GpuError> {
+        let rgba = read_texture(ctx, &self.colour, 16, self.width, self.height)?;
+        let depth = read_texture(ctx, &self.distance, 4, self.width, self.height)?;
+        Ok(RenderedView { width: self.width, height: self.height, rgba, depth, density_samples: 0, colour_samples: 0 })
+    }
+}
+
+/// Copies a texture of `texel_bytes` per pixel into a buffer (rows padded to wgpu's
+/// 256-byte alignment) and returns its floats, rows unpadded.
+fn read_texture(
+    ctx: &GpuContext,
+    texture: &wgpu::Texture,
+    texel_bytes: u32,
+    w: u32,
+    h: u32,
+) -> Result<Vec<f32>, GpuError> {
+    let row = w * texel_bytes;
+    let padded = row.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+    let buf = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("surface readback"),
+        size: u64::from(padded) * u64::from(h),
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc =
+        ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("surface readback") });
+    enc.copy_texture_to_buffer(
+        texture.as_image_copy(),
+        wgpu::TexelCopyBufferInfo {
+            buffer: &buf,
+            layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(h) },
+        },
+        wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+    );
+    ctx.queue.submit([enc.finish()]);
+    let bytes = read_bytes(ctx, &buf)?;
+    let mut out = Vec::with_capacity((row / 4 * h) as usize);
+    for r in 0..h as usize {
+        let start = r * padded as usize;
+        out.extend(bytemuck::pod_collect_to_vec::<u8, f32>(&bytes[start..start + row as usize]));
+    }
+    Ok(out)
+}
