@@ -1,8 +1,9 @@
 // The baked surface of the sheet drawn by wgpu's render pipeline (selvedge-surface's CPU
 // reference renderer, raster.rs and sheet.rs, does the same maths): a grid mesh over the
 // texel lattice, each vertex at its baked surface point moved by the displacement
-// (forward, exact: no inverse map), each fragment coloured from the texels at its
-// material coordinates, seen along the view direction turned into the canonical frame.
+// (forward, exact: no inverse map) with the rotation of F and the normals computed per
+// node, each fragment coloured from the texels at its material coordinates, seen along
+// the view direction turned into the canonical frame.
 //
 // One WGSL module written in four files, joined in this order at build time
 // (crates/display/src/shader_types.rs, SURFACE_PARTS):
@@ -23,7 +24,8 @@ struct SurfaceParams {
     // The texel lattice's first and last node (s, t), metres.
     grid_min: vec2<f32>,
     grid_max: vec2<f32>,
-    // Texel nodes along s and t; mesh nodes along s and t.
+    // Texel nodes along s and t; mesh nodes along s and t (for reference: the mesh's
+    // nodes come as vertices).
     grid_nu: u32,
     grid_nv: u32,
     mesh_nx: u32,
@@ -42,9 +44,12 @@ struct SurfaceParams {
 }
 
 @group(0) @binding(0) var<uniform> surface: SurfaceParams;
-// Per texel node, s fastest: height along n̂, optical depth τ, then the SH colour
-// (coefficient-major, rgb inner).
-@group(0) @binding(1) var<storage, read> texels: array<f32>;
+// The texels: layer k holds SH coefficient k's rgb per node (texel (i, j) is node (i, j)),
+// layer 0's alpha the optical depth τ; half floats, sampled bilinearly by `texel_sampler`
+// (the CPU reference's bilinear interpolation). The heights are in the mesh's rest
+// positions.
+@group(0) @binding(1) var texels: texture_2d_array<f32>;
+@group(0) @binding(4) var texel_sampler: sampler;
 // The rest offset and the displacement (render/deform.wgsl reads these by name).
 @group(0) @binding(2) var<uniform> deform: DeformParams;
 @group(0) @binding(3) var<storage, read> field_nodes: array<vec4<f32>>;

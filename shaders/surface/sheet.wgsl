@@ -1,78 +1,65 @@
-// The texels, the vertex stage (the displaced grid mesh) and the fragment stage (colour,
-// opacity and shading at the fragment's material point). Part of the surface shader; see
+// The texels, the vertex stage (the grid mesh's nodes moved by the displacement, with R
+// of F and the normals per node) and the fragment stage (colour, opacity and shading at
+// the fragment's material point). Part of the surface shader; see
 // surface/params.wgsl.
 
-// Cell index and fraction of coordinate `x` on `n` nodes over [lo, hi], clamped (grid.rs).
-fn lattice_axis(x: f32, n: u32, lo: f32, hi: f32) -> vec2<f32> {
-    let cells = f32(n - 1u);
-    var g = clamp((x - lo) / (hi - lo) * cells, 0.0, cells);
-    if g != g {
-        g = 0.0;
-    }
-    let i = min(floor(g), cells - 1.0);
-    return vec2<f32>(i, g - i);
+// Texture coordinates of material point (s, t): node i's texel centre is (i + ½) / nu,
+// clamped to the first and last nodes as grid.rs clamps.
+fn texel_uv(s: f32, t: f32) -> vec2<f32> {
+    let n = vec2<f32>(f32(surface.grid_nu), f32(surface.grid_nv));
+    let g = clamp((vec2<f32>(s, t) - surface.grid_min) / (surface.grid_max - surface.grid_min), vec2<f32>(0.0), vec2<f32>(1.0));
+    return (g * (n - 1.0) + 0.5) / n;
 }
 
-// The four texel nodes around (s, t) (x: i, y: j of the first) and the fractions.
-fn texel_cell(s: f32, t: f32) -> vec4<f32> {
-    let a = lattice_axis(s, surface.grid_nu, surface.grid_min.x, surface.grid_max.x);
-    let b = lattice_axis(t, surface.grid_nv, surface.grid_min.y, surface.grid_max.y);
-    return vec4<f32>(a.x, b.x, a.y, b.y);
+// A mesh node at rest (raster.rs SheetMesh over the bake, computed once on the host):
+// its baked surface point, material coordinates and rest normal.
+struct VertexIn {
+    @location(0) rest_world: vec3<f32>,
+    @location(1) material: vec2<f32>,
+    @location(2) n_rest: vec3<f32>,
 }
 
-fn texel_stride() -> u32 {
-    return 2u + 3u * surface.sh_coeffs;
-}
-
-// Value `slot` of the bilinear texels at (s, t).
-fn texel(c: vec4<f32>, slot: u32) -> f32 {
-    let stride = texel_stride();
-    let k00 = (u32(c.y) * surface.grid_nu + u32(c.x)) * stride + slot;
-    let k10 = k00 + stride;
-    let k01 = k00 + surface.grid_nu * stride;
-    let k11 = k01 + stride;
-    let lo = texels[k00] * (1.0 - c.z) + texels[k10] * c.z;
-    let hi = texels[k01] * (1.0 - c.z) + texels[k11] * c.z;
-    return lo * (1.0 - c.w) + hi * c.w;
-}
-
-// Mesh node `k` of `n` over [lo, hi] (raster.rs SheetMesh::layout).
-fn mesh_coord(k: u32, n: u32, lo: f32, hi: f32) -> f32 {
-    if k + 1u >= n {
-        return hi;
-    }
-    return lo + (hi - lo) * f32(k) / f32(n - 1u);
-}
-
+// The node moved by the displacement, with its frame (the rotation R of F by columns and
+// the normals), interpolated across the triangle as the CPU reference interpolates it.
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) material: vec2<f32>,
     @location(1) world: vec3<f32>,
-}
-
-// World position of the baked surface at (s, t), moved by the displacement when deformed
-// (SheetDeformation::world_from_material).
-fn surface_point(s: f32, t: f32) -> vec3<f32> {
-    let h = texel(texel_cell(s, t), 0u);
-    let r = rest_sample(vec2<f32>(s, t)).value;
-    var u = vec3<f32>(0.0);
-    if surface.deformed == 1u {
-        u = sample_field(deform.u_grid, s, t).value;
-    }
-    return deform.origin + deform.axes * vec3<f32>(s + r.x + u.x, t + r.y + u.y, r.z + u.z + h);
+    @location(2) n_rest: vec3<f32>,
+    @location(3) n_now: vec3<f32>,
+    @location(4) r0: vec3<f32>,
+    @location(5) r1: vec3<f32>,
+    @location(6) r2: vec3<f32>,
+    // 1 where F ≠ I at the node (interpolated: > 0 where some node of the triangle moved).
+    @location(7) moved: f32,
 }
 
 @vertex
-fn vs_main(@builtin(vertex_index) vi: u32) -> VertexOut {
-    let i = vi % surface.mesh_nx;
-    let j = vi / surface.mesh_nx;
-    let s = mesh_coord(i, surface.mesh_nx, surface.grid_min.x, surface.grid_max.x);
-    let t = mesh_coord(j, surface.mesh_ny, surface.grid_min.y, surface.grid_max.y);
-    let world = surface_point(s, t);
+fn vs_main(v: VertexIn) -> VertexOut {
     var out: VertexOut;
+    var world = v.rest_world;
+    var r = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
+    var n_now = v.n_rest;
+    var moved = 0.0;
+    if surface.deformed == 1u {
+        // SheetDeformation::world_from_material: the rest point moved by u(s, t).
+        world += deform.axes * sample_field(deform.u_grid, v.material.x, v.material.y).value;
+        let g = gradient_at(v.material.x, v.material.y);
+        if g.moved {
+            r = polar_rotation(g.f);
+            n_now = deformed_normal(g.f, v.n_rest);
+            moved = 1.0;
+        }
+    }
     out.clip = surface.view_proj * vec4<f32>(world, 1.0);
-    out.material = vec2<f32>(s, t);
+    out.material = v.material;
     out.world = world;
+    out.n_rest = v.n_rest;
+    out.n_now = n_now;
+    out.r0 = r[0];
+    out.r1 = r[1];
+    out.r2 = r[2];
+    out.moved = moved;
     return out;
 }
 
@@ -106,42 +93,38 @@ fn gradient_at(s: f32, t: f32) -> Gradient {
     return Gradient(deform.axes * f_sheet * transpose(deform.axes), true);
 }
 
-// The unit world normal of the rest mid-surface at (s, t) (RestSheet::normal_at).
-fn rest_normal(s: f32, t: f32) -> vec3<f32> {
-    let r = rest_sample(vec2<f32>(s, t));
-    let ps = vec3<f32>(1.0 + r.d_ds.x, r.d_ds.y, r.d_ds.z);
-    let pt = vec3<f32>(r.d_dt.x, 1.0 + r.d_dt.y, r.d_dt.z);
-    let n = deform.axes * cross(ps, pt);
-    let l = length(n);
-    if !(l > 0.0 && l < 3.0e38) {
-        return deform.axes[2];
-    }
-    return n / l;
+// Coefficient record `k` at texture coordinates `uv` (rgb; τ in w for k = 0).
+fn coefficient(uv: vec2<f32>, k: u32) -> vec4<f32> {
+    return textureSampleLevel(texels, texel_sampler, uv, k, 0.0);
 }
 
-// Real SH basis function `k` (0..16) at unit direction `d` (field/sh.rs sh_degree4).
-fn sh_basis(d: vec3<f32>, k: u32) -> f32 {
+// The SH series of the colour at unit direction `d` (field/sh.rs sh_degree4's basis),
+// written out band by band.
+fn sh_colour(q: vec2<f32>, d: vec3<f32>) -> vec3<f32> {
     let x = d.x;
     let y = d.y;
     let z = d.z;
-    switch k {
-        case 0u: { return 0.28209479; }
-        case 1u: { return -0.4886025 * y; }
-        case 2u: { return 0.4886025 * z; }
-        case 3u: { return -0.4886025 * x; }
-        case 4u: { return 1.0925484 * x * y; }
-        case 5u: { return -1.0925484 * y * z; }
-        case 6u: { return 0.31539157 * (3.0 * z * z - 1.0); }
-        case 7u: { return -1.0925484 * x * z; }
-        case 8u: { return 0.5462742 * (x * x - y * y); }
-        case 9u: { return -0.5900436 * y * (3.0 * x * x - y * y); }
-        case 10u: { return 2.8906114 * x * y * z; }
-        case 11u: { return -0.4570458 * y * (5.0 * z * z - 1.0); }
-        case 12u: { return 0.37317633 * z * (5.0 * z * z - 3.0); }
-        case 13u: { return -0.4570458 * x * (5.0 * z * z - 1.0); }
-        case 14u: { return 1.4453057 * z * (x * x - y * y); }
-        default: { return -0.5900436 * x * (x * x - 3.0 * y * y); }
+    let n = surface.sh_coeffs;
+    var rgb = 0.28209479 * coefficient(q, 0u).xyz;
+    if n > 1u {
+        rgb += -0.4886025 * y * coefficient(q, 1u).xyz + 0.4886025 * z * coefficient(q, 2u).xyz
+            - 0.4886025 * x * coefficient(q, 3u).xyz;
     }
+    if n > 4u {
+        rgb += 1.0925484 * x * y * coefficient(q, 4u).xyz - 1.0925484 * y * z * coefficient(q, 5u).xyz
+            + 0.31539157 * (3.0 * z * z - 1.0) * coefficient(q, 6u).xyz - 1.0925484 * x * z * coefficient(q, 7u).xyz
+            + 0.5462742 * (x * x - y * y) * coefficient(q, 8u).xyz;
+    }
+    if n > 9u {
+        rgb += -0.5900436 * y * (3.0 * x * x - y * y) * coefficient(q, 9u).xyz
+            + 2.8906114 * x * y * z * coefficient(q, 10u).xyz
+            - 0.4570458 * y * (5.0 * z * z - 1.0) * coefficient(q, 11u).xyz
+            + 0.37317633 * z * (5.0 * z * z - 3.0) * coefficient(q, 12u).xyz
+            - 0.4570458 * x * (5.0 * z * z - 1.0) * coefficient(q, 13u).xyz
+            + 1.4453057 * z * (x * x - y * y) * coefficient(q, 14u).xyz
+            - 0.5900436 * x * (x * x - 3.0 * y * y) * coefficient(q, 15u).xyz;
+    }
+    return rgb;
 }
 
 struct FragmentOut {
@@ -157,24 +140,23 @@ fn fs_main(in: VertexOut) -> FragmentOut {
     let t = in.material.y;
     let to_point = in.world - surface.eye;
     let d = normalize(to_point);
-    let g = gradient_at(s, t);
+    let n_rest = normalize(in.n_rest);
     var dir_c = d;
-    if g.moved {
-        dir_c = transpose(polar_rotation(g.f)) * d;
+    var n_now = n_rest;
+    let moved = in.moved > 0.0;
+    if moved {
+        dir_c = normalize(transpose(mat3x3<f32>(in.r0, in.r1, in.r2)) * d);
+        n_now = normalize(in.n_now);
     }
-    let c = texel_cell(s, t);
-    let tau = texel(c, 1u);
-    var rgb = vec3<f32>(0.0);
-    for (var k = 0u; k < surface.sh_coeffs; k++) {
-        let y = sh_basis(dir_c, k);
-        rgb += y * vec3<f32>(texel(c, 2u + 3u * k), texel(c, 3u + 3u * k), texel(c, 4u + 3u * k));
-    }
+    // The texels at (s, t), bilinear.
+    let q = texel_uv(s, t);
+    let tau = coefficient(q, 0u).w;
+    var rgb = sh_colour(q, dir_c);
     rgb = clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0));
     let cos_n = max(abs(dot(dir_c, surface.normal)), surface.min_cos);
     let alpha = clamp(1.0 - exp(-tau / cos_n), 0.0, 1.0);
-    if surface.lit == 1u && g.moved {
-        let n_rest = rest_normal(s, t);
-        rgb = reshade(rgb, n_rest, dir_c, deformed_normal(g.f, n_rest), d);
+    if surface.lit == 1u && moved {
+        rgb = reshade(rgb, n_rest, dir_c, n_now, d);
     }
     var out: FragmentOut;
     out.rgba = vec4<f32>(rgb, alpha);

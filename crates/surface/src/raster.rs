@@ -16,10 +16,10 @@ use selvedge_core::deform::SheetDeformation;
 use selvedge_core::render::RenderedView;
 use selvedge_types::camera::Camera;
 
-use crate::sheet::BakedSheet;
+use crate::sheet::{BakedSheet, NodeFrame, SurfacePoint};
 
 /// Most mesh nodes along either axis.
-pub const MAX_MESH_NODES: usize = 257;
+pub const MAX_MESH_NODES: usize = 129;
 /// Pixels per side of a binning tile.
 const TILE: u32 = 16;
 
@@ -34,6 +34,8 @@ pub struct SheetMesh {
     pub material: Vec<[f64; 2]>,
     /// World position of each node.
     pub world: Vec<DVec3>,
+    /// Orientation of each node (R of F, rest and deformed normals).
+    pub frames: Vec<NodeFrame>,
 }
 
 impl SheetMesh {
@@ -58,8 +60,14 @@ impl SheetMesh {
     /// The mesh of `sheet` at rest or moved by `deformation`.
     pub fn new(sheet: &BakedSheet, deformation: Option<&SheetDeformation<'_>>) -> Self {
         let (nx, ny, material) = Self::layout(sheet);
-        let world = material.par_iter().map(|&[s, t]| sheet.world_at(s, t, deformation)).collect();
-        SheetMesh { nx, ny, material, world }
+        let (world, frames) = material
+            .par_iter()
+            .map(|&[s, t]| {
+                let f = deformation.map_or(DMat3::IDENTITY, |m| m.gradient_at(s, t));
+                (sheet.world_at(s, t, deformation), sheet.frame_at(s, t, f))
+            })
+            .unzip();
+        SheetMesh { nx, ny, material, world, frames }
     }
 
     /// Triangle `k`'s node indices (two per cell, cell-major, s fastest; the order the
@@ -74,6 +82,31 @@ impl SheetMesh {
         } else {
             [a, d, c]
         }
+    }
+
+    /// The surface point at barycentrics `w` of triangle `tri` seen along `dir`: material
+    /// coordinates, rotation and normals interpolated from the nodes (normals and the
+    /// turned direction renormalised; where no node of the triangle moved, the direction
+    /// and normals are the rest ones exactly).
+    pub fn point(&self, tri: usize, w: [f64; 3], dir: DVec3) -> SurfacePoint {
+        let nodes = self.triangle(tri);
+        let lerp2 = |f: &dyn Fn(usize) -> [f64; 2]| {
+            let (a, b, c) = (f(nodes[0]), f(nodes[1]), f(nodes[2]));
+            [w[0] * a[0] + w[1] * b[0] + w[2] * c[0], w[0] * a[1] + w[1] * b[1] + w[2] * c[1]]
+        };
+        let [s, t] = lerp2(&|n| self.material[n]);
+        let fr = nodes.map(|n| self.frames[n]);
+        let lerp = |f: &dyn Fn(&NodeFrame) -> DVec3| {
+            (f(&fr[0]) * w[0] + f(&fr[1]) * w[1] + f(&fr[2]) * w[2]).normalize_or_zero()
+        };
+        let n_rest = lerp(&|f| f.n_rest);
+        let moved: f64 = (0..3).map(|k| if fr[k].moved { w[k] } else { 0.0 }).sum();
+        if moved <= 0.0 {
+            return SurfacePoint { s, t, dir, dir_c: dir, n_rest, n_now: n_rest };
+        }
+        let r = fr[0].rotation * w[0] + fr[1].rotation * w[1] + fr[2].rotation * w[2];
+        let dir_c = (r.transpose() * dir).normalize_or_zero();
+        SurfacePoint { s, t, dir, dir_c, n_rest, n_now: lerp(&|f| f.n_now) }
     }
 
     /// Number of triangles.
@@ -131,17 +164,12 @@ pub fn render_baked(
     opts: &SurfaceOptions,
 ) -> RenderedView {
     let mesh = SheetMesh::new(sheet, deformation);
-    render_mesh(sheet, &mesh, camera, deformation, opts)
+    render_mesh(sheet, &mesh, camera, opts)
 }
 
-/// [`render_baked`] with the mesh already built (a station reuses it across views).
-pub fn render_mesh(
-    sheet: &BakedSheet,
-    mesh: &SheetMesh,
-    camera: &Camera,
-    deformation: Option<&SheetDeformation<'_>>,
-    opts: &SurfaceOptions,
-) -> RenderedView {
+/// [`render_baked`] with the mesh already built (a station reuses it across views): the
+/// mesh carries the deformation (its nodes' positions and frames).
+pub fn render_mesh(sheet: &BakedSheet, mesh: &SheetMesh, camera: &Camera, opts: &SurfaceOptions) -> RenderedView {
     let (w, h) = (camera.width, camera.height);
     let (tx, ty) = (w.div_ceil(TILE) as usize, h.div_ceil(TILE) as usize);
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); tx * ty];
@@ -215,12 +243,8 @@ pub fn render_mesh(
             for (p, hit) in best.iter().enumerate() {
                 let (px, dist) = match hit {
                     Some(hit) => {
-                        let [a, bb, c] = mesh.triangle(hit.tri).map(|v| mesh.material[v]);
-                        let wa = 1.0 - hit.u - hit.v;
-                        let s = wa * a[0] + hit.u * bb[0] + hit.v * c[0];
-                        let t = wa * a[1] + hit.u * bb[1] + hit.v * c[1];
-                        let f = deformation.map_or(DMat3::IDENTITY, |m| m.gradient_at(s, t));
-                        (sheet.shade(s, t, dirs[p], f, shading.as_ref()), hit.t as f32)
+                        let point = mesh.point(hit.tri, [1.0 - hit.u - hit.v, hit.u, hit.v], dirs[p]);
+                        (sheet.shade(&point, shading.as_ref()), hit.t as f32)
                     }
                     None => ([0.0; 4], 0.0),
                 };

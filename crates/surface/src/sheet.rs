@@ -7,7 +7,8 @@
 //! the canonical view direction (the field's own basis, `selvedge_core::field::sh`).
 //!
 //! Seen along world direction d where the deformation gradient is F = R S: the canonical
-//! direction is d_c = Rᵀ d (as the NeRF path turns it); the colour is the SH series at
+//! direction is d_c = Rᵀ d (as the NeRF path turns it; the mesh keeps R and the normals
+//! per node and interpolates them across a triangle, as the GPU's vertex stage does); the colour is the SH series at
 //! d_c, clamped to [0, 1]; the opacity is 1 − exp(−τ / |d_c·n̂|), the Beer–Lambert law
 //! through a slab (|d_c·n̂| floored at [`MIN_COS`]); a lit model's colour is reshaded at
 //! the deformed normal F⁻ᵀ n_rest ([`Reshading`]) as the NeRF path reshades its samples.
@@ -48,6 +49,37 @@ pub struct BakedSheet {
     pub colour: Vec<f32>,
     /// A lit model's fitted lighting (the colour is then reshaded at the deformed normal).
     pub lighting: Option<SheetLighting>,
+}
+
+/// The orientation of one mesh node ([`BakedSheet::frame_at`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NodeFrame {
+    /// R of F = R S (the identity where F is).
+    pub rotation: DMat3,
+    /// The rest normal (world).
+    pub n_rest: DVec3,
+    /// The deformed normal F⁻ᵀ n_rest (= `n_rest` where F = I).
+    pub n_now: DVec3,
+    /// Whether F ≠ I here.
+    pub moved: bool,
+}
+
+/// One point of the sheet as a ray sees it: material coordinates, the world and the
+/// canonical view directions, the rest and deformed normals.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfacePoint {
+    /// Material s.
+    pub s: f64,
+    /// Material t.
+    pub t: f64,
+    /// Unit world view direction.
+    pub dir: DVec3,
+    /// The view direction in the canonical frame (Rᵀ d; `dir` at rest).
+    pub dir_c: DVec3,
+    /// The rest normal.
+    pub n_rest: DVec3,
+    /// The deformed normal.
+    pub n_now: DVec3,
 }
 
 /// One shaded point: straight-alpha colour.
@@ -99,24 +131,29 @@ impl BakedSheet {
         }
     }
 
-    /// The colour of surface point (s, t) seen along unit world direction `dir` where the
-    /// deformation gradient is `gradient` (the identity at rest), reshaded by `shading`
-    /// for a lit bake. Straight alpha; never NaN (a non-finite input gives transparent
-    /// black).
-    pub fn shade(&self, s: f64, t: f64, dir: DVec3, gradient: DMat3, shading: Option<&Reshading>) -> Rgba {
-        if !(s.is_finite() && t.is_finite() && dir.is_finite() && gradient.is_finite()) {
+    /// How the sheet is oriented at material point (s, t) where the deformation gradient
+    /// is `gradient` (the identity at rest): the rotation of F = R S, the rest normal and
+    /// the deformed normal F⁻ᵀ n_rest. The mesh keeps one per node.
+    pub fn frame_at(&self, s: f64, t: f64, gradient: DMat3) -> NodeFrame {
+        let n_rest = self.rest.normal_at(s, t);
+        if gradient == DMat3::IDENTITY || !gradient.is_finite() {
+            return NodeFrame { rotation: DMat3::IDENTITY, n_rest, n_now: n_rest, moved: false };
+        }
+        let rotation = selvedge_core::deform::polar_decomposition(gradient).map_or(DMat3::IDENTITY, |p| p.rotation);
+        NodeFrame { rotation, n_rest, n_now: deformed_normal(gradient, n_rest), moved: true }
+    }
+
+    /// The colour of surface point `p`, reshaded by `shading` for a lit bake. Straight
+    /// alpha; never NaN (a non-finite input gives transparent black).
+    pub fn shade(&self, p: &SurfacePoint, shading: Option<&Reshading>) -> Rgba {
+        let finite = p.dir.is_finite() && p.dir_c.is_finite() && p.n_rest.is_finite() && p.n_now.is_finite();
+        if !(p.s.is_finite() && p.t.is_finite() && finite) {
             return [0.0; 4];
         }
-        let dir_c = if gradient == DMat3::IDENTITY {
-            dir
-        } else {
-            let r = selvedge_core::deform::polar_decomposition(gradient).map_or(DMat3::IDENTITY, |p| p.rotation);
-            r.transpose() * dir
-        };
-        let b = self.grid.bilinear(s, t);
+        let b = self.grid.bilinear(p.s, p.t);
         let m = self.coefficients();
         let mut basis = [0f32; SH_COEFFS];
-        sh_degree4(dir_c.as_vec3().to_array(), &mut basis);
+        sh_degree4(p.dir_c.as_vec3().to_array(), &mut basis);
         let (mut rgb, mut tau) = ([0f64; 3], 0f64);
         for (node, w) in b.nodes.into_iter().zip(b.weights) {
             if w == 0.0 {
@@ -131,16 +168,22 @@ impl BakedSheet {
             }
         }
         let normal = DVec3::from(self.rest.sheet().normal());
-        let cos = dir_c.dot(normal).abs().max(MIN_COS);
+        let cos = p.dir_c.dot(normal).abs().max(MIN_COS);
         let alpha = 1.0 - (-tau / cos).exp();
         let mut out = rgb.map(|v| v.clamp(0.0, 1.0) as f32);
         if let Some(r) = shading {
-            let n_rest = self.rest.normal_at(s, t);
-            let n_now = deformed_normal(gradient, n_rest);
-            out = Reshading::apply(out, r.factor(n_rest, dir_c, n_now, dir));
+            out = Reshading::apply(out, r.factor(p.n_rest, p.dir_c, p.n_now, p.dir));
         }
         let alpha = if alpha.is_finite() { alpha.clamp(0.0, 1.0) as f32 } else { 0.0 };
         [out[0], out[1], out[2], alpha]
+    }
+
+    /// The colour of (s, t) seen along `dir` where the gradient is `gradient`, with the
+    /// exact frame of the point (the mesh interpolates its nodes' frames instead).
+    pub fn shade_exact(&self, s: f64, t: f64, dir: DVec3, gradient: DMat3, shading: Option<&Reshading>) -> Rgba {
+        let f = self.frame_at(s, t, gradient);
+        let dir_c = if f.moved { f.rotation.transpose() * dir } else { dir };
+        self.shade(&SurfacePoint { s, t, dir, dir_c, n_rest: f.n_rest, n_now: f.n_now }, shading)
     }
 
     /// How a lit bake is shaded under `shown` lighting (its fitted one when `None`);

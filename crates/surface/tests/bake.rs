@@ -127,7 +127,9 @@ fn press() -> DisplacementField {
 fn baked_views_match_the_nerf_at_rest_and_pressed() {
     let model = slab_model();
     let rest = RestSheet::new(&sheet(), None).expect("sheet");
-    let opts = BakeOptions { texels_per_m: Some(80.0), ..BakeOptions::default() };
+    // The random colour network is far more view-dependent than a textile: degree 2 from
+    // all 24 directions.
+    let opts = BakeOptions { texels_per_m: Some(80.0), sh_degree: 2, max_views: 24, ..BakeOptions::default() };
     let (baked, report) = bake_sheet(&model, &rest, &training_cameras(), &opts).expect("bake");
     eprintln!("{report:?}");
     assert!(report.fabric_fraction > 0.5, "the slab covers the sheet: {}", report.fabric_fraction);

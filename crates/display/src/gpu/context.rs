@@ -122,7 +122,7 @@ impl GpuContext {
     }
 
     /// Waits for all submitted work, failing after [`POLL_TIMEOUT`].
-    pub(crate) fn wait(&self) -> Result<(), GpuError> {
+    pub fn wait(&self) -> Result<(), GpuError> {
         self.device
             .poll(wgpu::PollType::Wait { submission_index: None, timeout: Some(POLL_TIMEOUT) })
             .map(|_| ())

@@ -1,8 +1,9 @@
 //! The baked surface drawn by wgpu's render pipeline (`shaders/surface/`): the grid mesh
 //! of a [`BakedSheet`] displaced in the vertex stage by the deformation's field (the
 //! [`GpuDeformation`] of the sheet, rewritten in place per frame), coloured in the
-//! fragment stage from the texels. The same maths as selvedge-surface's CPU reference
-//! (`render_baked`), to ≥ 45 dB.
+//! fragment stage from the texels (half floats in a texture array, one layer per SH
+//! coefficient, bilinear in the sampler). The same maths as selvedge-surface's CPU
+//! reference (`render_baked`), to ≥ 45 dB (88–91 dB measured; 62 dB at grazing).
 
 use bytemuck::Zeroable;
 use selvedge_core::appearance::SheetLighting;
@@ -18,12 +19,16 @@ use super::deformation::GpuDeformation;
 use super::renderer::read_bytes;
 use crate::shader_types::{SurfaceParams, SURFACE_WGSL, SURFACE_WGSL_PATH};
 
+/// The texels: half-float RGBA, filterable (sampled bilinearly in one operation).
+const TEXEL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
 /// Colour target: straight-alpha RGBA, f32 (read back exactly).
 const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 /// Distance target: the hit distance per pixel.
 const DISTANCE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
 /// The z-buffer.
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// Floats per vertex: rest position, material (s, t), rest normal (`VertexIn`).
+const VERTEX_FLOATS: usize = 8;
 /// Near and far planes of the projection, metres (a station's camera is 0.5–5 m away).
 const NEAR_M: f32 = 0.02;
 const FAR_M: f32 = 200.0;
@@ -36,7 +41,9 @@ pub struct GpuSurfaceRenderer {
 
 /// A baked sheet on the GPU: its texels, the mesh's triangles, the lattice.
 pub struct GpuBakedSheet {
-    texels: wgpu::Buffer,
+    texels: wgpu::TextureView,
+    sampler: wgpu::Sampler,
+    vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     index_count: u32,
     base: SurfaceParams,
@@ -57,24 +64,58 @@ impl GpuBakedSheet {
     pub fn upload(ctx: &GpuContext, sheet: &BakedSheet) -> Result<Self, GpuError> {
         sheet.check().map_err(GpuError::Model)?;
         let m = sheet.coefficients();
-        let stride = 2 + 3 * m;
-        let mut texels = Vec::with_capacity(sheet.grid.len() * stride);
-        for k in 0..sheet.grid.len() {
-            texels.push(sheet.height[k]);
-            texels.push(sheet.tau[k]);
-            texels.extend_from_slice(&sheet.colour[k * 3 * m..(k + 1) * 3 * m]);
-        }
-        let limit = ctx.limits.max_storage_buffer_binding_size;
-        if (texels.len() * 4) as u64 > limit {
+        let (nu, nv) = (sheet.grid.nu as u32, sheet.grid.nv as u32);
+        let max = ctx.limits.max_texture_dimension_2d;
+        if nu > max || nv > max || m as u32 > ctx.limits.max_texture_array_layers {
             return Err(GpuError::Model(format!(
-                "the bake's {} texels ({} MB) exceed the adapter's {limit}-byte storage binding; bake with fewer --texels-per-m",
-                sheet.grid.len(),
-                texels.len() * 4 / 1_000_000
+                "the bake's {nu}×{nv} texels exceed the adapter's {max}-texel textures; bake with fewer --texels-per-m"
             )));
         }
-        let (nx, ny, _) = SheetMesh::layout(sheet);
-        let mesh = SheetMesh { nx, ny, material: Vec::new(), world: Vec::new() };
+        // Layer k: coefficient k's rgb per node, τ in layer 0's alpha; half floats.
+        let mut halves: Vec<u16> = Vec::with_capacity(sheet.grid.len() * 4 * m);
+        for k in 0..m {
+            for node in 0..sheet.grid.len() {
+                let c = &sheet.colour[node * 3 * m + 3 * k..node * 3 * m + 3 * k + 3];
+                let w = if k == 0 { sheet.tau[node] } else { 0.0 };
+                halves.extend([c[0], c[1], c[2], w].map(|v| half::f16::from_f32(v).to_bits()));
+            }
+        }
+        let texels = ctx.device.create_texture_with_data(
+            &ctx.queue,
+            &wgpu::TextureDescriptor {
+                label: Some("surface texels"),
+                size: wgpu::Extent3d { width: nu, height: nv, depth_or_array_layers: m as u32 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: TEXEL_FORMAT,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                view_formats: &[],
+            },
+            wgpu::util::TextureDataOrder::LayerMajor,
+            bytemuck::cast_slice(&halves),
+        );
+        let texel_view = texels.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+        let sampler = ctx.device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("surface texels"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        let mesh = SheetMesh::new(sheet, None);
+        let (nx, ny) = (mesh.nx, mesh.ny);
         let indices: Vec<u32> = (0..mesh.triangles()).flat_map(|k| mesh.triangle(k).map(|v| v as u32)).collect();
+        let vertices: Vec<[f32; VERTEX_FLOATS]> = (0..mesh.world.len())
+            .map(|k| {
+                let (x, [s, t], n) = (mesh.world[k], mesh.material[k], mesh.frames[k].n_rest);
+                [x.x as f32, x.y as f32, x.z as f32, s as f32, t as f32, n.x as f32, n.y as f32, n.z as f32]
+            })
+            .collect();
         let init = |label, contents: &[u8], usage| {
             ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
         };
@@ -101,7 +142,9 @@ impl GpuBakedSheet {
             ..Zeroable::zeroed()
         };
         Ok(GpuBakedSheet {
-            texels: init("surface texels", bytemuck::cast_slice(&texels), wgpu::BufferUsages::STORAGE),
+            texels: texel_view,
+            sampler,
+            vertices: init("surface vertices", bytemuck::cast_slice(&vertices), wgpu::BufferUsages::VERTEX),
             indices: init("surface triangles", bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX),
             index_count: indices.len() as u32,
             base,
@@ -158,7 +201,20 @@ impl GpuSurfaceRenderer {
         };
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("surface"),
-            entries: &[entry(0, uniform), entry(1, storage), entry(2, uniform), entry(3, storage)],
+            entries: &[
+                entry(0, uniform),
+                entry(
+                    1,
+                    wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2Array,
+                        multisampled: false,
+                    },
+                ),
+                entry(2, uniform),
+                entry(3, storage),
+                entry(4, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering)),
+            ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("surface"),
@@ -173,7 +229,11 @@ impl GpuSurfaceRenderer {
                 module: &shader,
                 entry_point: Some("vs_main"),
                 compilation_options: Default::default(),
-                buffers: &[],
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: (VERTEX_FLOATS * 4) as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x2, 2 => Float32x3],
+                })],
             },
             fragment: Some(wgpu::FragmentState {
                 module: &shader,
@@ -265,9 +325,10 @@ impl GpuSurfaceRenderer {
             layout: &self.layout,
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: sheet.texels.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&sheet.texels) },
                 wgpu::BindGroupEntry { binding: 2, resource: deformation.params.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: deformation.nodes.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&sheet.sampler) },
             ],
         });
         let colour = target.colour.create_view(&Default::default());
@@ -299,6 +360,7 @@ impl GpuSurfaceRenderer {
             });
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &bind, &[]);
+            pass.set_vertex_buffer(0, sheet.vertices.slice(..));
             pass.set_index_buffer(sheet.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..sheet.index_count, 0, 0..1);
         }

@@ -270,14 +270,12 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     Ok(summary)
 }
 
-/// `render --renderer surface`: the baked sheet drawn by the CPU reference renderer.
+/// `render --renderer surface`: the baked sheet drawn by the CPU reference renderer, or
+/// with `--gpu` by the wgpu surface pipeline.
 fn run_surface(a: &RenderArgs) -> Result<RenderSummary> {
     let Some(path) = &a.surface else {
         bail!("--renderer surface needs --surface SHEET.safetensors (make one with `selvedge bake`)");
     };
-    if a.gpu {
-        eprintln!("note: the surface renderer draws on the CPU here (its wgpu pipeline is not built yet)");
-    }
     let mut baked = selvedge_surface::file::load(path)?;
     match a.appearance {
         Some(super::train::AppearanceArg::Radiance) => baked.lighting = None,
@@ -314,12 +312,35 @@ fn run_surface(a: &RenderArgs) -> Result<RenderSummary> {
         .with_context(|| format!("loading cameras of split {:?} of {}", a.split, a.data.display()))?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let opts = selvedge_surface::SurfaceOptions { lighting };
+    if a.gpu && lighting.is_some() {
+        eprintln!("note: a relit view renders on the CPU (the surface pipeline shades at the fitted lighting)");
+    }
+    let gpu = if a.gpu && lighting.is_none() {
+        use selvedge_display::gpu::{GpuBakedSheet, GpuContext, GpuDeformation, GpuSurfaceRenderer};
+        match GpuContext::new() {
+            Ok(ctx) => {
+                let renderer = GpuSurfaceRenderer::new(&ctx)?;
+                let sheet = GpuBakedSheet::upload(&ctx, &baked)?;
+                let deformation = GpuDeformation::of_sheet(&ctx, &baked.rest, map.as_ref())?;
+                Some((ctx, renderer, sheet, deformation))
+            }
+            Err(e) => {
+                eprintln!("warning: {e}; rendering on the CPU instead");
+                None
+            }
+        }
+    } else {
+        None
+    };
     let mesh = selvedge_surface::SheetMesh::new(&baked, map.as_ref());
     let mut printed = Ok(());
     let done = selvedge_display::headless::render_frames(
         &cams.frames,
         &a.out,
-        |camera| Ok(selvedge_surface::render_mesh(&baked, &mesh, camera, map.as_ref(), &opts)),
+        |camera| match &gpu {
+            Some((ctx, renderer, sheet, deformation)) => Ok(renderer.render(ctx, sheet, deformation, camera)?),
+            None => Ok(selvedge_surface::render_mesh(&baked, &mesh, camera, &opts)),
+        },
         |v| {
             if a.json && printed.is_ok() {
                 printed = print_json(v);
@@ -331,17 +352,20 @@ fn run_surface(a: &RenderArgs) -> Result<RenderSummary> {
         views: done.views,
         seconds_per_view: done.seconds_per_view,
         samples_per_ray: 0.0,
-        renderer: "surface (cpu)".to_string(),
+        renderer: gpu
+            .as_ref()
+            .map_or("surface (cpu)".to_string(), |g| format!("surface (gpu: {})", g.0.adapter().name)),
         deformed: None,
     };
     if a.json {
         print_json(&summary)?;
     } else {
         eprintln!(
-            "rendered {} views of {} to {} on the surface renderer, CPU ({:.3} s/view{})",
+            "rendered {} views of {} to {} on the {} ({:.3} s/view{})",
             summary.views,
             path.display(),
             a.out.display(),
+            summary.renderer,
             summary.seconds_per_view,
             if map.is_some() { ", deformed" } else { "" }
         );
