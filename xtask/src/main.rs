@@ -95,7 +95,8 @@ fn ci(root: &Path) -> Result<()> {
 /// 400 training steps, the 6 cm press, the station on the bundled visit), its printed
 /// scores checked against floors that sit ~2 dB under what it measures (test 29.4 dB /
 /// SSIM 0.959, pressed 28.9 / 0.954), and its station run against the visit (every
-/// frame of the 4 s recording, its four touches).
+/// frame of the 4 s recording, its four touches), and the baked surface's scores within
+/// 1 dB of the NeRF's.
 fn demo_quick(root: &Path) -> Result<()> {
     let out = root.join("target/demo-quick");
     let out = out.to_str().context("non-UTF-8 path")?;
@@ -110,6 +111,18 @@ fn demo_quick(root: &Path) -> Result<()> {
         eprintln!("demo --quick {split}: PSNR {psnr:.2} dB (floor {psnr_floor}), SSIM {ssim:.4} (floor {ssim_floor})");
         if !(psnr >= psnr_floor && ssim >= ssim_floor) {
             bail!("demo --quick: {split} scores PSNR {psnr:.2} dB / SSIM {ssim:.4}, under the floors {psnr_floor} / {ssim_floor}");
+        }
+    }
+    // The baked surface scores close to the NeRF it was baked from.
+    for split in ["test", "pressed"] {
+        let nerf = scores[split]["psnr_db"].as_f64().unwrap_or(f64::NAN);
+        let surface = &scores["surface"][split];
+        let psnr = surface["psnr_db"].as_f64().with_context(|| format!("no surface.{split}.psnr_db in {last}"))?;
+        eprintln!("demo --quick surface {split}: PSNR {psnr:.2} dB (the NeRF {nerf:.2})");
+        if !(psnr >= nerf - 1.0) {
+            bail!(
+                "demo --quick: the baked surface scores {psnr:.2} dB on {split}, the NeRF {nerf:.2} (want within 1 dB)"
+            );
         }
     }
     let station = &scores["station"];

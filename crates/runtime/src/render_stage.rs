@@ -10,10 +10,15 @@ use std::sync::Arc;
 use selvedge_core::deform::{DeformError, RestSheet};
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::RenderOptions;
+use selvedge_core::render::RenderedView;
 use selvedge_core::rgba::RgbaImage;
-use selvedge_display::gpu::{FrameTarget, GpuContext, GpuDeformation, GpuError, GpuExecutor, GpuModel, GpuRenderer};
+use selvedge_display::gpu::{
+    FrameTarget, GpuBakedSheet, GpuContext, GpuDeformation, GpuError, GpuExecutor, GpuModel, GpuRenderer,
+    GpuSurfaceRenderer, SurfaceTarget,
+};
 use selvedge_display::ray_cache::{CpuExecutor, FrameCounts, FrameError, RayCache, SceneChange};
 use selvedge_physics::simulate::changed_region;
+use selvedge_surface::{render_mesh, BakedSheet, SheetMesh, SurfaceOptions};
 use selvedge_types::camera::Camera;
 use selvedge_types::scene::DisplacementField;
 use selvedge_types::{MaterialRegion, SheetChange};
@@ -40,6 +45,60 @@ pub enum Backend {
     Cpu,
     /// The wgpu renderer on a real GPU or lavapipe.
     Gpu(Box<GpuBackend>),
+    /// The baked surface (no ray cache: a frame is cheaper than planning one).
+    Surface(Box<SurfaceBackend>),
+}
+
+/// The baked surface's share of the render stage: the sheet, and on the GPU its pipeline,
+/// the sheet uploaded once and the deformation rewritten in place per frame.
+pub struct SurfaceBackend {
+    sheet: Arc<BakedSheet>,
+    gpu: Option<SurfaceGpu>,
+}
+
+struct SurfaceGpu {
+    ctx: GpuContext,
+    renderer: GpuSurfaceRenderer,
+    sheet: GpuBakedSheet,
+    deformation: GpuDeformation,
+    target: Option<SurfaceTarget>,
+}
+
+impl SurfaceBackend {
+    /// Draws `sheet` on wgpu's render pipeline (`gpu`; an error that says what to install
+    /// when there is no adapter) or on the CPU reference renderer.
+    pub fn new(sheet: Arc<BakedSheet>, gpu: bool) -> Result<Self, GpuError> {
+        let gpu = if gpu {
+            let ctx = GpuContext::new()?;
+            let renderer = GpuSurfaceRenderer::new(&ctx)?;
+            let uploaded = GpuBakedSheet::upload(&ctx, &sheet)?;
+            let deformation = GpuDeformation::of_sheet(&ctx, &sheet.rest, None)?;
+            Some(SurfaceGpu { ctx, renderer, sheet: uploaded, deformation, target: None })
+        } else {
+            None
+        };
+        Ok(SurfaceBackend { sheet, gpu })
+    }
+
+    /// One view of the sheet deformed by `field`: straight-alpha RGBA and hit distances.
+    fn render(&mut self, camera: &Camera, field: &DisplacementField) -> Result<RenderedView, RenderError> {
+        let map = self.sheet.rest.deform(field, "the displacement to show")?;
+        match &mut self.gpu {
+            Some(g) => {
+                g.deformation.update_sheet(&g.ctx, &self.sheet.rest, Some(&map))?;
+                if g.target.as_ref().map(SurfaceTarget::size) != Some((camera.width, camera.height)) {
+                    g.target = Some(g.renderer.target(&g.ctx, camera.width, camera.height)?);
+                }
+                let target = g.target.as_ref().ok_or_else(|| RenderError::Cache("no surface target".into()))?;
+                g.renderer.draw(&g.ctx, &g.sheet, &g.deformation, target, camera)?;
+                Ok(target.read(&g.ctx)?)
+            }
+            None => {
+                let mesh = SheetMesh::new(&self.sheet, Some(&map));
+                Ok(render_mesh(&self.sheet, &mesh, camera, &SurfaceOptions::default()))
+            }
+        }
+    }
 }
 
 /// The GPU's share of the render stage: the device, the pipelines, the model uploaded
@@ -108,6 +167,10 @@ impl RenderStage {
         match &self.backend {
             Backend::Cpu => "cpu".into(),
             Backend::Gpu(g) => g.adapter(),
+            Backend::Surface(s) => match &s.gpu {
+                Some(g) => format!("surface: {}", g.ctx.adapter().name),
+                None => "surface: cpu".into(),
+            },
         }
     }
 
@@ -124,6 +187,13 @@ impl RenderStage {
         field: &DisplacementField,
         epsilon_m: f64,
     ) -> Result<RenderedFrame, RenderError> {
+        if let Backend::Surface(surface) = &mut self.backend {
+            let view = surface.render(camera, field)?;
+            let pixels = (view.width * view.height) as usize;
+            let counts = FrameCounts { remarched: pixels, ..FrameCounts::default() };
+            let image = composite(&view.rgba, view.width, view.height, self.background);
+            return Ok(RenderedFrame { image, pick: PickFrame { camera: *camera, depth: view.depth }, counts });
+        }
         if self.cache.as_ref().map(RayCache::size) != Some((camera.width, camera.height)) {
             self.cache = Some(RayCache::new(camera.width, camera.height));
             self.marched = None;
@@ -141,6 +211,7 @@ impl RenderStage {
         let sampler = self.model.deformed_sampler(&now);
         let cache = self.cache.get_or_insert_with(|| RayCache::new(camera.width, camera.height));
         let (view, counts) = match &mut self.backend {
+            Backend::Surface(_) => unreachable!("drawn above, without the ray cache"),
             Backend::Cpu => {
                 let mut exec = CpuExecutor::new(&self.model, Some(&sampler), self.opts);
                 cache.render_frame(&mut exec, camera, &change).map_err(|e| RenderError::Cache(format!("{e:?}")))?

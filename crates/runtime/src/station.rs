@@ -15,6 +15,7 @@ use selvedge_mock::replay::Replay;
 use selvedge_perception::device::DeviceEvent;
 use selvedge_perception::pipeline::{PerceptionPipeline, PipelineParams, PipelineStats};
 use selvedge_physics::{builtin_materials, PhysicsError, Sheet, SheetMesh, SheetSolver};
+use selvedge_surface::BakedSheet;
 use selvedge_types::camera::Camera;
 use selvedge_types::scene::{DisplacementField, SceneSpec};
 use selvedge_types::{Clock, InputFrame, MonotonicClock, Timestamp};
@@ -28,7 +29,7 @@ use crate::latency::{LatencyBook, LatencySummary, Percentiles, Stage};
 use crate::motion::{seconds, MotionStage};
 use crate::network_deformer::NetworkCounts;
 use crate::physics_stage::{PhysicsCounts, PhysicsStage};
-use crate::render_stage::{Backend, GpuBackend, RenderError, RenderStage};
+use crate::render_stage::{Backend, GpuBackend, RenderError, RenderStage, SurfaceBackend};
 
 /// Why the station cannot start or stopped.
 #[derive(Debug, thiserror::Error)]
@@ -88,6 +89,8 @@ pub struct StationSetup {
     pub view_name: String,
     /// The sheet's solver on the configured mesh.
     pub solver: SheetSolver,
+    /// The baked sheet, for the surface renderers (`None` for the NeRF ones).
+    pub surface: Option<Arc<BakedSheet>>,
 }
 
 impl StationSetup {
@@ -127,7 +130,13 @@ impl StationSetup {
         let mesh = SheetMesh::with_long_side(config.physics.mesh, sheet.size);
         let solver = SheetSolver::new(sheet, mesh).map_err(physics)?;
         let size = config.render.size;
+        let surface = if config.render.renderer.is_surface() {
+            Some(Arc::new(load_or_bake_surface(&config, &model, &rest)?))
+        } else {
+            None
+        };
         Ok(StationSetup {
+            surface,
             camera: frame.camera.resized(size, size),
             view_name: frame.name.clone(),
             model: Arc::new(model),
@@ -137,6 +146,35 @@ impl StationSetup {
             config,
         })
     }
+}
+
+/// The baked sheet `model.surface` names, or — when it names none or a missing file —
+/// the model baked now from the dataset's training cameras (written to the named file,
+/// so the next start loads it).
+fn load_or_bake_surface(
+    config: &StationConfig,
+    model: &NerfModel,
+    rest: &RestSheet,
+) -> Result<BakedSheet, StationError> {
+    if let Some(p) = config.model.surface.as_ref().filter(|p| p.is_file()) {
+        return selvedge_surface::file::load(p)
+            .map_err(|e| StationError::Model { path: p.clone(), message: e.to_string() });
+    }
+    let data = &config.dataset.path;
+    let cams = Dataset::load_cameras_only(data, "train")
+        .map_err(|e| StationError::Dataset { path: data.clone(), message: e.to_string() })?;
+    let cameras: Vec<Camera> = cams.frames.iter().map(|f| f.camera).collect();
+    tracing::info!(views = cameras.len(), "baking the model onto its sheet for the surface renderer");
+    let (baked, report) =
+        selvedge_surface::bake_sheet(model, rest, &cameras, &selvedge_surface::BakeOptions::default())
+            .map_err(|e| StationError::Model { path: config.model.path.clone(), message: format!("baking: {e}") })?;
+    tracing::info!(nodes = ?report.nodes, fit_rms = report.fit_rms, "baked");
+    if let Some(p) = &config.model.surface {
+        let extra = [("model".to_string(), config.model.path.display().to_string())];
+        selvedge_surface::file::save(&baked, p, &extra)
+            .map_err(|e| StationError::Model { path: p.clone(), message: e.to_string() })?;
+    }
+    Ok(baked)
 }
 
 /// What a run reports (the `--json` output contract, docs/station.md).
@@ -241,9 +279,18 @@ impl Station {
         let [nx, ny] = setup.solver.mesh().nodes();
         let physics = PhysicsStage::new(setup.solver, c.physics, &c.force)
             .map_err(|source| StationError::Physics { scene: c.dataset.path.join("scene.toml"), source })?;
+        let surface = |gpu: bool| -> Result<Backend, StationError> {
+            let sheet = setup.surface.clone().ok_or_else(|| StationError::Model {
+                path: c.model.path.clone(),
+                message: "the surface renderer needs the baked sheet (model.surface)".into(),
+            })?;
+            Ok(Backend::Surface(Box::new(SurfaceBackend::new(sheet, gpu)?)))
+        };
         let backend = match c.render.renderer {
             RendererChoice::NerfCpu => Backend::Cpu,
             RendererChoice::NerfGpu => Backend::Gpu(Box::new(GpuBackend::new(&setup.model)?)),
+            RendererChoice::Surface => surface(true)?,
+            RendererChoice::SurfaceCpu => surface(false)?,
         };
         let render = RenderStage::new(setup.model.clone(), setup.rest.clone(), c.background(), backend);
         let frames =

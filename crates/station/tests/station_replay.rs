@@ -165,6 +165,18 @@ fn a_recorded_press_dents_the_fabric_under_the_finger_and_replays_bit_for_bit() 
     let off = distance(want, &peak["at_material_m"]);
     assert!(off < 0.02, "deepest point {peak} is {off} m from the press at {want:?}");
 
+    // The baked surface (baked at start from the model): the same press dents the same
+    // place, on the CPU reference and on wgpu's render pipeline.
+    for renderer in ["surface-cpu", "surface"] {
+        let surf = station(&model, &scene, "48", &[&press], &["--renderer", renderer]);
+        let device = surf["render_device"].as_str().unwrap_or("");
+        assert!(device.starts_with("surface"), "{renderer}: render_device {device}");
+        assert_eq!(surf["frames"], a["frames"], "{renderer}: frames");
+        assert_eq!(surf["touches"][0]["hit_material_m"], a["touches"][0]["hit_material_m"], "{renderer}: the hit");
+        let off = distance(want, &surf["peak_displacement"]["at_material_m"]);
+        assert!(off < 0.02, "{renderer}: deepest point {} is {off} m from the press", surf["peak_displacement"]);
+    }
+
     // The network path: the same press through the deformation network (trained at
     // start-up, one local update when the finger lands) dents the fabric under it too.
     let config = dir.path().join("network.toml");

@@ -390,6 +390,11 @@ impl GpuBakedSheet {
 }
 
 impl SurfaceTarget {
+    /// Width and height in pixels.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
     /// Reads the last drawn view back (waits for the GPU).
     pub fn read(&self, ctx: &GpuContext) -> Result<RenderedView, GpuError> {
         let rgba = read_texture(ctx, &self.colour, 16, self.width, self.height)?;

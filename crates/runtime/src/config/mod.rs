@@ -72,7 +72,11 @@ impl Default for StationConfig {
     fn default() -> Self {
         StationConfig {
             devices: DevicesConfig::default(),
-            model: ModelConfig { path: PathBuf::from("../out/demo/model.safetensors"), appearance: None },
+            model: ModelConfig {
+                path: PathBuf::from("../out/demo/model.safetensors"),
+                appearance: None,
+                surface: Some(PathBuf::from("../out/demo/sheet.safetensors")),
+            },
             dataset: DatasetConfig { path: PathBuf::from("../out/demo/scene"), split: "test".into(), view: 0 },
             physics: PhysicsConfig::default(),
             force: ForceConfig::default(),
@@ -124,6 +128,10 @@ pub struct ModelConfig {
     /// with the texture); `"lit"` insists on a lit model. Absent: as the model was trained.
     #[serde(default)]
     pub appearance: Option<selvedge_core::appearance::Appearance>,
+    /// The baked sheet the surface renderers draw (`selvedge bake --out`); absent: baked
+    /// from the model when the station starts.
+    #[serde(default)]
+    pub surface: Option<PathBuf>,
 }
 
 /// `[dataset]`.
@@ -363,6 +371,29 @@ pub enum RendererChoice {
     NerfCpu,
     /// The NeRF through the ray cache on the GPU (wgpu on Vulkan: a real GPU or lavapipe).
     NerfGpu,
+    /// The baked surface on wgpu's render pipeline (a real GPU or lavapipe): the real-time
+    /// path on modest hardware (`selvedge bake`; `model.surface`).
+    Surface,
+    /// The baked surface on the CPU reference renderer (machines without Vulkan).
+    SurfaceCpu,
+}
+
+impl RendererChoice {
+    /// Whether this renderer draws the baked surface.
+    pub fn is_surface(self) -> bool {
+        matches!(self, RendererChoice::Surface | RendererChoice::SurfaceCpu)
+    }
+
+    /// The renderer a name (as the config and `--renderer` write it) means.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Some(match name {
+            "nerf-cpu" => RendererChoice::NerfCpu,
+            "nerf-gpu" => RendererChoice::NerfGpu,
+            "surface" => RendererChoice::Surface,
+            "surface-cpu" => RendererChoice::SurfaceCpu,
+            _ => return None,
+        })
+    }
 }
 
 /// `[render]`.
@@ -373,7 +404,7 @@ pub struct RenderConfig {
     pub size: u32,
     /// Frame size while the camera moves (refined to `size` once it is still).
     pub interactive_size: u32,
-    /// nerf-cpu or nerf-gpu.
+    /// nerf-cpu, nerf-gpu, surface (the baked surface on wgpu) or surface-cpu.
     pub renderer: RendererChoice,
     /// Frames per second of a replay's virtual clock (and the live station's target).
     pub frame_rate_hz: f64,
@@ -418,6 +449,9 @@ impl StationConfig {
             }
         };
         fix(&mut c.model.path);
+        if let Some(p) = c.model.surface.as_mut() {
+            fix(p);
+        }
         fix(&mut c.dataset.path);
         c.devices.hid.iter_mut().for_each(fix);
         c.devices.serial.iter_mut().for_each(fix);

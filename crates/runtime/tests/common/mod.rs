@@ -66,7 +66,15 @@ pub fn tiny_station(dir: &Path) -> Station {
     c.render.size = 16;
     c.render.interactive_size = 8;
     let camera = Camera::look_at(Vec3::new(0.0, 0.0, 2.5), Vec3::ZERO, Vec3::Y, 0.8, 16, 16);
-    let setup =
-        StationSetup { config: c, model: Arc::new(model), scene, rest, camera, view_name: "test".into(), solver };
+    let setup = StationSetup {
+        config: c,
+        model: Arc::new(model),
+        scene,
+        rest,
+        camera,
+        view_name: "test".into(),
+        solver,
+        surface: None,
+    };
     Station::new(setup).unwrap_or_else(|e| panic!("{e}"))
 }

@@ -1,11 +1,13 @@
 //! `selvedge demo`: the main job on the built-in default — generate the tapestry, train,
 //! render its test views and print PSNR/SSIM; press the fabric 6 cm deep with the sheet
 //! solver and score the deformed render against the generator's exact ground truth of the
-//! pressed sheet; then run the station on the bundled visit (a press, a drag, a pinch on
-//! a touchscreen and a tilt of the IMU; `tests/fixtures/station/`), writing its frames as
+//! pressed sheet; bake the model onto its sheet and score the surface renderer the same
+//! way; then run the station on the bundled visit (a press, a drag, a pinch on a
+//! touchscreen and a tilt of the IMU; `tests/fixtures/station/`), writing its frames as
 //! PNGs and one animated PNG and printing FPS and latency. The scene and model are kept
 //! in the output folder and reused by the next run with the same settings (`--fresh`
-//! rebuilds them); `--window` shows the station in a window as it runs.
+//! rebuilds them); `--window` shows the station in a window as it runs, drawn by the
+//! baked surface on wgpu.
 
 use crate::output::{print_eval, print_json, print_moved};
 use anyhow::{bail, Context, Result};
@@ -20,6 +22,7 @@ use selvedge_core::train::{train_within, Budget, TrainEvent, TrainOutcome, Train
 use selvedge_core::{NerfModel, TrainConfig};
 use selvedge_display::headless::render_split;
 use selvedge_physics::{builtin_materials, solve_static, LoadCase, PointLoad, Sheet, SheetMesh, DEFAULT_MESH};
+use selvedge_runtime::config::RendererChoice;
 use selvedge_runtime::StationConfig;
 use selvedge_synth::{generate_tapestry, TapestryOptions};
 use selvedge_types::scene::{DisplacementField, SceneSpec};
@@ -225,14 +228,14 @@ fn scene_and_model(a: &DemoArgs, plan: &DemoPlan, out: &Path) -> Result<DemoStam
             return Ok(c);
         }
     }
-    eprintln!("[1/7] generating the tapestry scene in {}", scene.display());
+    eprintln!("[1/8] generating the tapestry scene in {}", scene.display());
     tapestry(plan, a.seed, &scene, plan.train_views, None)?;
-    eprintln!("[2/7] pressing the sheet 6 cm deep at its centre (sheet solver) and rendering the ground truth");
+    eprintln!("[2/8] pressing the sheet 6 cm deep at its centre (sheet solver) and rendering the ground truth");
     press_sheet(&scene.join("scene.toml"), [0.5, 0.7], 0.06, &press)?;
     tapestry(plan, a.seed, &pressed, 0, Some(&press))?;
     match (plan.seconds, plan.steps) {
-        (Some(s), _) => eprintln!("[3/7] training for {s} s"),
-        (None, n) => eprintln!("[3/7] training for {} steps", n.unwrap_or(0)),
+        (Some(s), _) => eprintln!("[3/8] training for {s} s"),
+        (None, n) => eprintln!("[3/8] training for {} steps", n.unwrap_or(0)),
     }
     let trained = train(&scene, &model, plan, a.seed)?;
     let stamp = wanted(u64::from(trained.steps), trained.seconds);
@@ -251,12 +254,12 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let pressed = a.out.join("pressed");
     let pressed_pred = a.out.join("pressed_renders");
     let trained = scene_and_model(&a, &plan, &a.out)?;
-    eprintln!("[4/7] rendering the test views to {}", pred.display());
+    eprintln!("[4/8] rendering the test views to {}", pred.display());
     let trained_model = checkpoint::load(&model)?;
     render(&trained_model, &scene, "test", &pred, None)?;
-    eprintln!("[5/7] scoring against the generator's ground truth");
+    eprintln!("[5/8] scoring against the generator's ground truth");
     let test = score(&scene, "test", &pred)?;
-    eprintln!("[6/7] rendering the pressed tapestry (--displacement) and scoring it against the pressed ground truth");
+    eprintln!("[6/8] rendering the pressed tapestry (--displacement) and scoring it against the pressed ground truth");
     render(&trained_model, &pressed, "deformed_test", &pressed_pred, Some(&press))?;
     let deformed = score(&pressed, "deformed_test", &pressed_pred)?;
     let moved = {
@@ -264,18 +267,54 @@ pub fn run(a: DemoArgs) -> Result<()> {
         evaluate_moved(&d, &r, &pressed_pred, [1.0; 3], MOVED_THRESHOLD)?
     };
     print_moved(&moved);
+    let sheet = a.out.join("sheet.safetensors");
+    eprintln!("[7/8] baking the model onto its sheet ({}) and scoring the surface renderer", sheet.display());
+    let bake = super::bake::run(super::bake::BakeArgs {
+        model: model.clone(),
+        data: scene.clone(),
+        out: sheet.clone(),
+        texels_per_m: None,
+        sh_degree: selvedge_surface::BakeOptions::default().sh_degree,
+        max_views: selvedge_surface::BakeOptions::default().max_views,
+        json: false,
+    })?;
+    let surface_split = |data: &Path, split: &str, out: &Path, displacement: Option<&Path>| -> Result<EvalReport> {
+        super::render::run(super::render::RenderArgs {
+            model: model.clone(),
+            data: data.to_path_buf(),
+            split: split.to_string(),
+            out: out.to_path_buf(),
+            displacement: displacement.map(Path::to_path_buf),
+            gpu: false,
+            rotate_light_deg: None,
+            appearance: None,
+            declared_band: false,
+            renderer: super::render::RendererArg::Surface,
+            surface: Some(sheet.clone()),
+            json: false,
+        })?;
+        score(data, split, out)
+    };
+    let surface_test = surface_split(&scene, "test", &a.out.join("surface_test_renders"), None)?;
+    let surface_pressed =
+        surface_split(&pressed, "deformed_test", &a.out.join("surface_pressed_renders"), Some(&press))?;
     let frames = a.out.join("station");
     let visit = [a.recordings.join("press-drag-pinch.hid"), a.recordings.join("tilt.serial")];
     if let Some(missing) = visit.iter().find(|p| !p.is_file()) {
         bail!("{}: the bundled station recording is missing; give their folder with --recordings", missing.display());
     }
     eprintln!(
-        "[7/7] the station: the bundled visit (press, drag, pinch, tilt) replayed {} into {}",
-        if a.window { "in a window, in real time," } else { "lock-step" },
+        "[8/8] the station: the bundled visit (press, drag, pinch, tilt) replayed {} into {}",
+        if a.window { "in a window, in real time, on the baked surface," } else { "lock-step" },
         frames.display()
     );
     let mut config = StationConfig::default();
     config.model.path = model.clone();
+    config.model.surface = Some(sheet.clone());
+    if a.window {
+        // The live window draws the baked surface on wgpu: real time on modest hardware.
+        config.render.renderer = RendererChoice::Surface;
+    }
     config.dataset.path = scene.clone();
     config.render.size = plan.res.min(128);
     config.render.interactive_size = config.render.size / 2;
@@ -297,6 +336,9 @@ pub fn run(a: DemoArgs) -> Result<()> {
             "test": {"psnr_db": test.psnr_db, "ssim": test.ssim},
             "pressed": {"psnr_db": deformed.psnr_db, "ssim": deformed.ssim,
                 "moved_psnr_db": moved.psnr_db, "moved_fraction": moved.moved_fraction},
+            "surface": {"test": {"psnr_db": surface_test.psnr_db, "ssim": surface_test.ssim},
+                "pressed": {"psnr_db": surface_pressed.psnr_db, "ssim": surface_pressed.ssim},
+                "bake_seconds": bake.seconds, "bytes": bake.bytes, "nodes": bake.nodes},
             "station": {"frames": summary.frames, "fps": summary.fps,
                 "end_to_end_ms": {"mean": e.mean, "p50": e.p50, "p99": e.p99},
                 "touches": summary.touches.len(), "frames_sha256": summary.frames_sha256},

@@ -27,6 +27,10 @@ pub struct StationArgs {
     /// Trained model (overrides model.path).
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// The baked sheet for the surface renderers (overrides model.surface; with --model
+    /// and without it, the model is baked at start).
+    #[arg(long, value_name = "SHEET.safetensors")]
+    pub surface: Option<PathBuf>,
     /// Dataset folder with the cameras and scene.toml (overrides dataset.path).
     #[arg(long)]
     pub data: Option<PathBuf>,
@@ -39,7 +43,7 @@ pub struct StationArgs {
     /// Frame size in pixels (overrides render.size).
     #[arg(long)]
     pub size: Option<u32>,
-    /// nerf-cpu or nerf-gpu (overrides render.renderer).
+    /// nerf-cpu, nerf-gpu, surface or surface-cpu (overrides render.renderer).
     #[arg(long)]
     pub renderer: Option<String>,
     /// Renderer threads (overrides render.threads).
@@ -94,6 +98,11 @@ impl StationArgs {
         };
         if let Some(p) = &self.model {
             c.model.path = p.clone();
+            // The config's baked sheet belongs to its own model.
+            c.model.surface = None;
+        }
+        if let Some(p) = &self.surface {
+            c.model.surface = Some(p.clone());
         }
         if let Some(p) = &self.data {
             c.dataset.path = p.clone();
@@ -109,11 +118,8 @@ impl StationArgs {
             c.render.interactive_size = c.render.interactive_size.min(n);
         }
         if let Some(r) = &self.renderer {
-            c.render.renderer = match r.as_str() {
-                "nerf-cpu" => RendererChoice::NerfCpu,
-                "nerf-gpu" => RendererChoice::NerfGpu,
-                other => bail!("--renderer {other:?}: one of nerf-cpu, nerf-gpu"),
-            };
+            c.render.renderer = RendererChoice::from_name(r)
+                .ok_or_else(|| anyhow::anyhow!("--renderer {r:?}: one of nerf-cpu, nerf-gpu, surface, surface-cpu"))?;
         }
         if let Some(n) = self.threads {
             c.render.threads = n;
