@@ -21,6 +21,7 @@ mod bench_display;
 mod bench_perception;
 mod bench_physics;
 mod bench_station;
+mod bench_surface;
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -38,14 +39,15 @@ fn main() -> Result<()> {
             Some("perception") => bench_perception::bench_perception(&root),
             Some("display") => bench_display::bench_display(&root, &args[2..]),
             Some("station") => bench_station::bench_station(&root, &args[2..]),
+            Some("surface") => bench_surface::bench_surface(&root, &args[2..]),
             other => {
-                bail!("unknown benchmark {other:?}; available: nerf, deform, physics, perception, display, station")
+                bail!("unknown benchmark {other:?}; available: nerf, deform, physics, perception, display, station, surface")
             }
         },
         Some("layering") => layering(&root),
         _ => {
             eprintln!(
-                "usage: cargo xtask <ci | layering | bench nerf|deform|physics|perception|display|station [options]>"
+                "usage: cargo xtask <ci | layering | bench nerf|deform|physics|perception|display|station|surface [options]>"
             );
             std::process::exit(2);
         }

@@ -19,7 +19,7 @@ use selvedge_types::camera::Camera;
 use crate::sheet::{BakedSheet, NodeFrame, SurfacePoint};
 
 /// Most mesh nodes along either axis.
-pub const MAX_MESH_NODES: usize = 129;
+pub const MAX_MESH_NODES: usize = 193;
 /// Pixels per side of a binning tile.
 const TILE: u32 = 16;
 
