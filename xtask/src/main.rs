@@ -121,7 +121,7 @@ fn demo_quick(root: &Path) -> Result<()> {
         let surface = &scores["surface"][split];
         let psnr = surface["psnr_db"].as_f64().with_context(|| format!("no surface.{split}.psnr_db in {last}"))?;
         eprintln!("demo --quick surface {split}: PSNR {psnr:.2} dB (the NeRF {nerf:.2})");
-        if !(psnr >= nerf - 1.0) {
+        if psnr.is_nan() || psnr < nerf - 1.0 {
             bail!(
                 "demo --quick: the baked surface scores {psnr:.2} dB on {split}, the NeRF {nerf:.2} (want within 1 dB)"
             );
