@@ -412,6 +412,29 @@ fn baked_surface_scores_like_the_nerf(fx: &Pressed, r: &Renders) {
     );
     assert!(p_rest > p_nerf - 1.0 && ssim_rest > ssim_nerf - 0.01, "at rest {p_rest:.2} dB vs the NeRF's {p_nerf:.2}");
     assert!(p_def > p_nerf_def - 1.0, "pressed {p_def:.2} dB vs the NeRF's {p_nerf_def:.2}");
+    // The viewer window draws the same pressed surface (wgpu under Xvfb, 8-bit surface).
+    let shot = fx.path("surface_window.png");
+    let report = view_under_xvfb(
+        &fx.model,
+        &fx.scene,
+        &[
+            "--renderer",
+            "surface",
+            "--surface",
+            s(&sheet),
+            "--frames",
+            "2",
+            "--displacement",
+            s(&fx.field),
+            "--screenshot",
+            s(&shot),
+        ],
+    );
+    assert_eq!(report["report"]["frames"], 2, "{report}");
+    let name = format!("{}.png", report["view"].as_str().expect("view name"));
+    let p_window = selvedge_core::metrics::psnr(&composite(&shot), &composite(&pressed.join(&name))).expect("size");
+    eprintln!("surface window vs headless CPU surface render: {p_window:.1} dB");
+    assert!(p_window >= 45.0, "surface window frame vs the CPU surface render: {p_window:.2} dB");
     let no_sheet = ["render", "--renderer", "surface", "--model", s(&fx.model), "--data", s(&fx.scene)];
     let e = failure(&[&no_sheet[..], &["--out", s(&fx.path("x"))]].concat());
     assert!(e.contains("--surface"), "{e}");

@@ -438,6 +438,34 @@ pub struct FrameTarget {
 }
 
 impl FrameTarget {
+    /// An image buffer of `width`×`height` without the ray-state buffers, for a window
+    /// that shows another renderer's frames (the baked surface's, copied in).
+    pub fn image(ctx: &GpuContext, width: u32, height: u32) -> Result<FrameTarget, GpuError> {
+        let n = width as u64 * height as u64;
+        if n == 0 {
+            return Err(GpuError::Operation("an empty image".into()));
+        }
+        let device = &ctx.device;
+        let buffer = |label, size, usage| {
+            device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+        };
+        let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
+        Ok(FrameTarget {
+            rgba: buffer("rgba", n * 16, usage),
+            depth: buffer("depth", n * 4, usage),
+            state: buffer("ray state (unused)", 16, usage),
+            jobs: buffer("ray jobs (unused)", 16, usage),
+            active: buffer("active rays (unused)", 4, usage),
+            active_read: buffer(
+                "active rays readback (unused)",
+                4,
+                wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            ),
+            width,
+            height,
+        })
+    }
+
     /// Width and height in pixels.
     pub fn size(&self) -> (u32, u32) {
         (self.width, self.height)

@@ -395,6 +395,32 @@ impl SurfaceTarget {
         (self.width, self.height)
     }
 
+    /// Copies the last drawn colour (straight-alpha RGBA f32, rows unpadded) into
+    /// `buffer` on the GPU and waits: what a window's blit reads. The width must be a
+    /// multiple of 16 (wgpu's 256-byte row alignment).
+    pub fn copy_colour(&self, ctx: &GpuContext, buffer: &wgpu::Buffer) -> Result<(), GpuError> {
+        let row = self.width * 16;
+        if !row.is_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) {
+            return Err(GpuError::Operation(format!("a {}-pixel row cannot be copied unpadded", self.width)));
+        }
+        let mut enc =
+            ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("surface copy") });
+        enc.copy_texture_to_buffer(
+            self.colour.as_image_copy(),
+            wgpu::TexelCopyBufferInfo {
+                buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(self.height),
+                },
+            },
+            wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
+        );
+        ctx.queue.submit([enc.finish()]);
+        ctx.wait()
+    }
+
     /// Reads the last drawn view back (waits for the GPU).
     pub fn read(&self, ctx: &GpuContext) -> Result<RenderedView, GpuError> {
         let rgba = read_texture(ctx, &self.colour, 16, self.width, self.height)?;

@@ -10,6 +10,8 @@
 //! itself each frame (a scripted visit, tests). A frame whose camera changed is rendered
 //! through the [`RayCache`] with the [`GpuExecutor`]: only the jobs it plans are marched,
 //! into the same image buffer the blit reads, so reused pixels keep their last values.
+//! [`show_surface`] shows the baked surface instead: each changed frame drawn whole by
+//! the surface pipeline and copied into that buffer.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -25,10 +27,14 @@ use winit::keyboard::{Key, NamedKey};
 use winit::window::{Fullscreen, Window, WindowId};
 
 use crate::camera_rig::CameraRig;
-use crate::gpu::{FrameTarget, GpuContext, GpuDeformation, GpuError, GpuExecutor, GpuModel, GpuRenderer};
+use crate::gpu::{
+    FrameTarget, GpuBakedSheet, GpuContext, GpuDeformation, GpuError, GpuExecutor, GpuModel, GpuRenderer,
+    GpuSurfaceRenderer, SurfaceTarget,
+};
 use crate::ray_cache::{FrameCounts, RayCache, SceneChange};
 use crate::shader_types::BlitParams;
-use selvedge_core::deform::DeformedSampler;
+use selvedge_core::deform::{DeformedSampler, SheetDeformation};
+use selvedge_surface::BakedSheet;
 
 pub mod frames;
 mod surface;
@@ -108,15 +114,28 @@ pub struct WindowReport {
     pub last_camera: Option<([[f32; 4]; 3], [f32; 4])>,
 }
 
-/// The live scene: the renderer, the cache and the camera.
+/// What the window draws: the NeRF through the ray cache, or the baked surface.
+enum Drawn<'a> {
+    Nerf {
+        renderer: GpuRenderer,
+        model: &'a NerfModel,
+        gpu: GpuModel,
+        /// The fabric's deformation, if one is shown.
+        deformation: Option<GpuDeformation>,
+        render: RenderOptions,
+        cache: RayCache,
+    },
+    Surface {
+        renderer: GpuSurfaceRenderer,
+        sheet: GpuBakedSheet,
+        deformation: GpuDeformation,
+        target: SurfaceTarget,
+    },
+}
+
+/// The live scene: what is drawn and the camera.
 struct Live<'a> {
-    renderer: GpuRenderer,
-    model: &'a NerfModel,
-    gpu: GpuModel,
-    /// The fabric's deformation, if one is shown.
-    deformation: Option<GpuDeformation>,
-    render: RenderOptions,
-    cache: RayCache,
+    drawn: Drawn<'a>,
     rig: CameraRig,
     /// The camera changed since the last rendered frame.
     stale: bool,
@@ -130,7 +149,8 @@ struct Live<'a> {
 }
 
 impl Live<'_> {
-    /// Renders the rig's camera through the cache into `target` when it changed.
+    /// Renders the rig's camera into `target` when it changed (the NeRF through the
+    /// cache; the surface whole, copied into the image the blit reads).
     fn render(&mut self, ctx: &GpuContext, target: &FrameTarget) -> Result<Option<FrameCounts>, GpuError> {
         if !self.stale {
             return Ok(None);
@@ -138,20 +158,30 @@ impl Live<'_> {
         let (w, h) = target.size();
         let camera = self.rig.camera(w, h);
         let t0 = self.clock.now();
-        let mut exec = GpuExecutor::new(ctx, &self.renderer, self.model, &self.gpu, target);
-        exec.opts = self.render;
-        exec.deformation = self.deformation.as_ref();
-        let (_, counts) = self
-            .cache
-            .render_frame(&mut exec, &camera, &SceneChange::Unchanged)
-            .map_err(|e| GpuError::Operation(format!("rendering a frame: {e}")))?;
+        let counts = match &mut self.drawn {
+            Drawn::Nerf { renderer, model, gpu, deformation, render, cache } => {
+                let mut exec = GpuExecutor::new(ctx, renderer, model, gpu, target);
+                exec.opts = *render;
+                exec.deformation = deformation.as_ref();
+                let (_, counts) = cache
+                    .render_frame(&mut exec, &camera, &SceneChange::Unchanged)
+                    .map_err(|e| GpuError::Operation(format!("rendering a frame: {e}")))?;
+                // Pixels a repair made are refined on the next still frame: keep
+                // rendering until the view has settled on the exact image.
+                self.stale = cache.approximate_pixels() > 0;
+                counts
+            }
+            Drawn::Surface { renderer, sheet, deformation, target: drawn } => {
+                renderer.draw(ctx, sheet, deformation, drawn, &camera)?;
+                drawn.copy_colour(ctx, &target.rgba)?;
+                self.stale = false;
+                FrameCounts { remarched: (w * h) as usize, ..FrameCounts::default() }
+            }
+        };
         self.render_ms.push(self.clock.now().seconds_since(t0) * 1e3);
         self.pixels[0] += counts.reused as u64;
         self.pixels[1] += counts.repaired as u64;
         self.pixels[2] += (counts.remarched + counts.repair_fallbacks) as u64;
-        // Pixels a repair made are refined on the next still frame: keep rendering until
-        // the view has settled on the exact image.
-        self.stale = self.cache.approximate_pixels() > 0;
         self.last = Some(camera);
         Ok(Some(counts))
     }
@@ -409,13 +439,49 @@ pub fn show(
     let deformation = deformed.map(|s| GpuDeformation::upload(ctx, s)).transpose()?;
     let target = renderer.target(ctx, camera.width, camera.height)?;
     let rig = CameraRig::about(*camera, model.aabb.center());
+    let cache = RayCache::new(camera.width, camera.height);
+    let drawn = Drawn::Nerf { renderer, model, gpu, deformation, render: *render, cache };
+    run_window(ctx, drawn, rig, &target, opts)
+}
+
+/// Shows `camera`'s view of the baked `sheet` (deformed by `map`, a deformation of its
+/// rest sheet, when given), drawn by the surface pipeline, in a window as [`show`] does.
+/// The image width must be a multiple of 16 (the texture → image copy's row alignment).
+pub fn show_surface(
+    ctx: &GpuContext,
+    sheet: &BakedSheet,
+    map: Option<&SheetDeformation<'_>>,
+    camera: &Camera,
+    opts: &WindowOptions,
+) -> Result<WindowReport, GpuError> {
+    if !camera.width.is_multiple_of(16) {
+        return Err(GpuError::Operation(format!(
+            "a {}-pixel-wide view: the surface window needs a width that is a multiple of 16",
+            camera.width
+        )));
+    }
+    let renderer = GpuSurfaceRenderer::new(ctx)?;
+    let uploaded = GpuBakedSheet::upload(ctx, sheet)?;
+    let deformation = GpuDeformation::of_sheet(ctx, &sheet.rest, map)?;
+    let drawn_target = renderer.target(ctx, camera.width, camera.height)?;
+    let target = FrameTarget::image(ctx, camera.width, camera.height)?;
+    let s = sheet.rest.sheet();
+    let centre = sheet.rest.world_from_material(0.5 * s.width_m, 0.5 * s.height_m, 0.0).as_vec3();
+    let rig = CameraRig::about(*camera, centre);
+    let drawn = Drawn::Surface { renderer, sheet: uploaded, deformation, target: drawn_target };
+    run_window(ctx, drawn, rig, &target, opts)
+}
+
+/// The event loop over `drawn`, presenting `target`'s image.
+fn run_window(
+    ctx: &GpuContext,
+    drawn: Drawn<'_>,
+    rig: CameraRig,
+    target: &FrameTarget,
+    opts: &WindowOptions,
+) -> Result<WindowReport, GpuError> {
     let live = Live {
-        renderer,
-        model,
-        gpu,
-        deformation,
-        render: *render,
-        cache: RayCache::new(camera.width, camera.height),
+        drawn,
         rig,
         stale: true,
         drag: None,
@@ -429,7 +495,7 @@ pub fn show(
         GpuError::Operation(format!("no display for the window ({e}); run under X11 (DISPLAY set), e.g. xvfb-run"))
     })?;
     event_loop.set_control_flow(ControlFlow::Wait);
-    let mut app = App { ctx, target: &target, opts, live, surface: None, presented: 0, report: None, error: None };
+    let mut app = App { ctx, target, opts, live, surface: None, presented: 0, report: None, error: None };
     event_loop.run_app(&mut app).map_err(|e| GpuError::Operation(format!("window event loop: {e}")))?;
     if let Some(e) = app.error {
         return Err(e);

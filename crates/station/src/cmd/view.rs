@@ -4,6 +4,7 @@
 //! resets. `--displacement FIELD.csv` shows the fabric deformed by a physics field.
 //! `--orbit` / `--zoom` move the camera by themselves every frame. With
 //! `--frames N` it closes after N frames, saving the last one with `--screenshot`.
+//! `--renderer surface --surface SHEET` shows the baked surface instead (`selvedge bake`).
 
 use std::path::PathBuf;
 
@@ -13,16 +14,23 @@ use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::render::RenderOptions;
 use selvedge_display::gpu::GpuContext;
-use selvedge_display::window::{show, Motion, WindowOptions};
+use selvedge_display::window::{show, show_surface, Motion, WindowOptions};
 
 use crate::output::{parse_background, print_json};
 
 /// Arguments of `selvedge view`.
 #[derive(Args, Debug, Clone)]
 pub struct ViewArgs {
-    /// Trained model (safetensors).
+    /// Trained model (safetensors); not needed with --renderer surface.
     #[arg(long)]
-    model: PathBuf,
+    model: Option<PathBuf>,
+    /// What draws the view: the radiance field through the ray cache, or its baked
+    /// surface (`selvedge bake`; give it with --surface) on the render pipeline.
+    #[arg(long, value_enum, default_value_t = super::render::RendererArg::Nerf)]
+    renderer: super::render::RendererArg,
+    /// The baked sheet the surface renderer draws.
+    #[arg(long, value_name = "SHEET.safetensors")]
+    surface: Option<PathBuf>,
     /// Dataset folder whose camera to show.
     #[arg(long)]
     data: PathBuf,
@@ -76,7 +84,6 @@ pub fn run(a: ViewArgs) -> Result<()> {
     if !(a.zoom.is_finite() && (0.5..=2.0).contains(&a.zoom)) {
         bail!("--zoom {}: a factor per frame within 0.5..=2", a.zoom);
     }
-    let model = checkpoint::load(&a.model)?;
     let cams = Dataset::load_cameras_only(&a.data, &a.split)
         .with_context(|| format!("loading cameras of split {:?} of {}", a.split, a.data.display()))?;
     let Some(frame) = cams.frames.get(a.view) else {
@@ -93,19 +100,45 @@ pub fn run(a: ViewArgs) -> Result<()> {
         title: format!("Selvedge — {}", frame.name),
         motion: Motion { orbit_deg: a.orbit, zoom: a.zoom },
     };
-    let deformation = match &a.displacement {
-        Some(p) => {
-            let (rest, field) = selvedge_core::deform::RestSheet::with_field(&a.data, p)?;
-            Some((p.display().to_string(), (model.fit_band(&rest).0, field)))
+    let report = if a.renderer == super::render::RendererArg::Surface {
+        let Some(path) = &a.surface else {
+            bail!("--renderer surface needs --surface SHEET.safetensors (make one with `selvedge bake`)");
+        };
+        if !a.size.is_multiple_of(16) {
+            bail!("--size {}: the surface window needs a multiple of 16", a.size);
         }
-        None => None,
+        let sheet = selvedge_surface::file::load(path)?;
+        let field = match &a.displacement {
+            Some(p) => {
+                let f = selvedge_types::scene::DisplacementField::load(p)?;
+                let spec = sheet.rest.sheet();
+                f.check_extent(spec.width_m, spec.height_m, &p.display().to_string())?;
+                Some((p.display().to_string(), f))
+            }
+            None => None,
+        };
+        let map = match &field {
+            Some((origin, f)) => Some(sheet.rest.deform(f, origin)?),
+            None => None,
+        };
+        show_surface(&ctx, &sheet, map.as_ref(), &camera, &opts)?
+    } else {
+        let Some(model_path) = &a.model else { bail!("--model MODEL is needed to view the radiance field") };
+        let model = checkpoint::load(model_path)?;
+        let deformation = match &a.displacement {
+            Some(p) => {
+                let (rest, field) = selvedge_core::deform::RestSheet::with_field(&a.data, p)?;
+                Some((p.display().to_string(), (model.fit_band(&rest).0, field)))
+            }
+            None => None,
+        };
+        let map = match &deformation {
+            Some((origin, (rest, field))) => Some(rest.deform(field, origin)?),
+            None => None,
+        };
+        let sampler = map.as_ref().map(|m| model.deformed_sampler(m));
+        show(&ctx, &model, &camera, &RenderOptions::default(), &opts, sampler.as_ref())?
     };
-    let map = match &deformation {
-        Some((origin, (rest, field))) => Some(rest.deform(field, origin)?),
-        None => None,
-    };
-    let sampler = map.as_ref().map(|m| model.deformed_sampler(m));
-    let report = show(&ctx, &model, &camera, &RenderOptions::default(), &opts, sampler.as_ref())?;
     if a.json {
         print_json(&serde_json::json!({"adapter": ctx.adapter(), "view": frame.name, "report": report}))?;
     } else {
