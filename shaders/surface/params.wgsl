@@ -24,12 +24,11 @@ struct SurfaceParams {
     // The texel lattice's first and last node (s, t), metres.
     grid_min: vec2<f32>,
     grid_max: vec2<f32>,
-    // Texel nodes along s and t; mesh nodes along s and t (for reference: the mesh's
-    // nodes come as vertices).
+    // Texel nodes along s and t (the mesh's nodes come as vertices).
     grid_nu: u32,
     grid_nv: u32,
-    mesh_nx: u32,
-    mesh_ny: u32,
+    _pad2: u32,
+    _pad3: u32,
     // The sheet normal n̂ (world; the canonical frame's), and the floor of |d_c·n̂| in
     // the opacity law.
     normal: vec3<f32>,

@@ -53,7 +53,7 @@ surface_shader!("surface/params.wgsl", "render/deform.wgsl", "render/shading.wgs
 pub const SURFACE_WGSL_PATH: &str = "shaders/surface/*.wgsl";
 
 /// `SurfaceParams` of the surface shader (surface/params.wgsl): the camera, the texel
-/// lattice and the mesh, one uniform per view.
+/// lattice, one uniform per view.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct SurfaceParams {
@@ -71,10 +71,10 @@ pub struct SurfaceParams {
     pub grid_nu: u32,
     /// Texel nodes along t.
     pub grid_nv: u32,
-    /// Mesh nodes along s.
-    pub mesh_nx: u32,
-    /// Mesh nodes along t.
-    pub mesh_ny: u32,
+    /// Unused.
+    pub _pad2: u32,
+    /// Unused.
+    pub _pad3: u32,
     /// The sheet normal (world).
     pub normal: [f32; 3],
     /// Floor of |d_c·n̂| in the opacity law.
@@ -474,7 +474,7 @@ mod tests {
     fn surface_params_mirror_matches_the_wgsl_struct() {
         let module = parse(SURFACE_WGSL, SURFACE_WGSL_PATH);
         let rust = members!(SurfaceParams; view_proj, eye, deformed, grid_min, grid_max, grid_nu, grid_nv,
-            mesh_nx, mesh_ny, normal, min_cos, sh_coeffs, lit, _pad0, _pad1, lighting);
+            _pad2, _pad3, normal, min_cos, sh_coeffs, lit, _pad0, _pad1, lighting);
         check_struct(&module, "SurfaceParams", std::mem::size_of::<SurfaceParams>(), &rust);
         // The deformation's uniform is the render kernel's, joined from the same file.
         let deform = members!(DeformParams; origin, band, axes, sheet_width, sheet_height, edge_margin,

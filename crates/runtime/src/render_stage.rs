@@ -211,7 +211,10 @@ impl RenderStage {
         let sampler = self.model.deformed_sampler(&now);
         let cache = self.cache.get_or_insert_with(|| RayCache::new(camera.width, camera.height));
         let (view, counts) = match &mut self.backend {
-            Backend::Surface(_) => unreachable!("drawn above, without the ray cache"),
+            // Drawn above, without the ray cache.
+            Backend::Surface(_) => {
+                return Err(RenderError::Cache("the surface is not drawn through the ray cache".into()))
+            }
             Backend::Cpu => {
                 let mut exec = CpuExecutor::new(&self.model, Some(&sampler), self.opts);
                 cache.render_frame(&mut exec, camera, &change).map_err(|e| RenderError::Cache(format!("{e:?}")))?

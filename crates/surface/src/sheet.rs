@@ -178,14 +178,6 @@ impl BakedSheet {
         [out[0], out[1], out[2], alpha]
     }
 
-    /// The colour of (s, t) seen along `dir` where the gradient is `gradient`, with the
-    /// exact frame of the point (the mesh interpolates its nodes' frames instead).
-    pub fn shade_exact(&self, s: f64, t: f64, dir: DVec3, gradient: DMat3, shading: Option<&Reshading>) -> Rgba {
-        let f = self.frame_at(s, t, gradient);
-        let dir_c = if f.moved { f.rotation.transpose() * dir } else { dir };
-        self.shade(&SurfacePoint { s, t, dir, dir_c, n_rest: f.n_rest, n_now: f.n_now }, shading)
-    }
-
     /// How a lit bake is shaded under `shown` lighting (its fitted one when `None`);
     /// `None` for a radiance bake.
     pub fn reshading(&self, shown: Option<SheetLighting>) -> Option<Reshading> {

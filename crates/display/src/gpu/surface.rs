@@ -6,7 +6,6 @@
 //! reference (`render_baked`), to ≥ 45 dB (88–91 dB measured; 62 dB at grazing).
 
 use bytemuck::Zeroable;
-use selvedge_core::appearance::SheetLighting;
 use selvedge_core::render::RenderedView;
 use selvedge_surface::raster::SheetMesh;
 use selvedge_surface::sheet::MIN_COS;
@@ -47,7 +46,6 @@ pub struct GpuBakedSheet {
     indices: wgpu::Buffer,
     index_count: u32,
     base: SurfaceParams,
-    fitted: Option<SheetLighting>,
 }
 
 /// The textures one view size renders into.
@@ -108,7 +106,6 @@ impl GpuBakedSheet {
             ..Default::default()
         });
         let mesh = SheetMesh::new(sheet, None);
-        let (nx, ny) = (mesh.nx, mesh.ny);
         let indices: Vec<u32> = (0..mesh.triangles()).flat_map(|k| mesh.triangle(k).map(|v| v as u32)).collect();
         let vertices: Vec<[f32; VERTEX_FLOATS]> = (0..mesh.world.len())
             .map(|k| {
@@ -132,8 +129,6 @@ impl GpuBakedSheet {
             grid_max: [g.s_max as f32, g.t_max as f32],
             grid_nu: g.nu as u32,
             grid_nv: g.nv as u32,
-            mesh_nx: nx as u32,
-            mesh_ny: ny as u32,
             normal: normal.map(|v| v as f32),
             min_cos: MIN_COS as f32,
             sh_coeffs: m as u32,
@@ -148,7 +143,6 @@ impl GpuBakedSheet {
             indices: init("surface triangles", bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX),
             index_count: indices.len() as u32,
             base,
-            fitted: sheet.lighting,
         })
     }
 }
@@ -379,13 +373,6 @@ impl GpuSurfaceRenderer {
         let target = self.target(ctx, camera.width, camera.height)?;
         self.draw(ctx, sheet, deformation, &target, camera)?;
         target.read(ctx)
-    }
-}
-
-impl GpuBakedSheet {
-    /// The lighting the bake was fitted under (`None`: a radiance bake).
-    pub fn lighting(&self) -> Option<SheetLighting> {
-        self.fitted
     }
 }
 
