@@ -30,6 +30,25 @@ pub fn sh2_basis(n: DVec3) -> [f64; SH2_COEFFS] {
     ]
 }
 
+/// The gradients ∂Y_k/∂(x, y, z) of [`sh2_basis`]'s polynomials at `n`.
+#[inline]
+pub fn sh2_basis_gradient(n: DVec3) -> [DVec3; SH2_COEFFS] {
+    let (x, y, z) = (n.x, n.y, n.z);
+    let (c1, c4, c6, c8) =
+        (0.488_602_511_902_919_9, 1.092_548_430_592_079_3, 0.315_391_565_252_520_05, 0.546_274_215_296_039_6);
+    [
+        DVec3::ZERO,
+        DVec3::new(0.0, -c1, 0.0),
+        DVec3::new(0.0, 0.0, c1),
+        DVec3::new(-c1, 0.0, 0.0),
+        DVec3::new(c4 * y, c4 * x, 0.0),
+        DVec3::new(0.0, -c4 * z, -c4 * y),
+        DVec3::new(0.0, 0.0, 6.0 * c6 * z),
+        DVec3::new(-c4 * z, 0.0, -c4 * x),
+        DVec3::new(2.0 * c8 * x, -2.0 * c8 * y, 0.0),
+    ]
+}
+
 /// A world-space lighting model: irradiance E_c(n) = Σ_k L_{k,c} Y_k(n) for colour
 /// channel c at unit normal n (the normal on the side the viewer sees).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -57,6 +76,19 @@ impl SheetLighting {
             }
         }
         e
+    }
+
+    /// ∇E_c(n) per channel (the gradient of [`irradiance`](Self::irradiance)'s
+    /// polynomial, not projected onto the sphere).
+    pub fn irradiance_gradient(&self, n: DVec3) -> [DVec3; 3] {
+        let y = sh2_basis_gradient(n);
+        let mut g = [DVec3::ZERO; 3];
+        for (k, yk) in y.iter().enumerate() {
+            for (c, gc) in g.iter_mut().enumerate() {
+                *gc += f64::from(self.coefficients[k][c]) * *yk;
+            }
+        }
+        g
     }
 
     /// The mean irradiance over all normals per channel (L_0 · Y_0).

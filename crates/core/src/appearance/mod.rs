@@ -23,7 +23,10 @@ pub use fit::{
     LightingModel,
 };
 pub use lighting::{SheetLighting, SH2_COEFFS};
-pub use shading::{deformed_normal, linear_to_srgb, srgb_to_linear, Reshading};
+pub use shading::{
+    deformed_normal, deformed_normal_backward, linear_to_srgb, linear_to_srgb_derivative, srgb_to_linear,
+    srgb_to_linear_derivative, Reshading,
+};
 
 /// Which appearance a model is trained and rendered with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]

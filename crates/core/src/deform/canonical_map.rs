@@ -118,6 +118,40 @@ struct InPlane {
     iterations: u32,
 }
 
+/// dL/d(node value) for every node of a [`DisplacementField`]'s grid, per component
+/// (u_s, u_t, u_n; s varying fastest): what the photometric fit descends along.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodalGradient {
+    /// Nodes along s.
+    pub nx: usize,
+    /// Nodes along t.
+    pub ny: usize,
+    /// One value per node for u_s, u_t and u_n.
+    pub components: [Vec<f64>; 3],
+}
+
+impl NodalGradient {
+    /// A zero gradient on `field`'s grid.
+    pub fn zeros_like(field: &DisplacementField) -> Self {
+        let n = field.nx() * field.ny();
+        NodalGradient { nx: field.nx(), ny: field.ny(), components: [vec![0.0; n], vec![0.0; n], vec![0.0; n]] }
+    }
+
+    /// Adds `other` (same grid) into this one.
+    pub fn add(&mut self, other: &NodalGradient) {
+        for (a, b) in self.components.iter_mut().zip(&other.components) {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x += y;
+            }
+        }
+    }
+
+    /// Multiplies every entry by `k`.
+    pub fn scale(&mut self, k: f64) {
+        self.components.iter_mut().flatten().for_each(|v| *v *= k);
+    }
+}
+
 /// One deformation of a [`RestSheet`]: the world ↔ canonical map of its band.
 #[derive(Debug, Clone)]
 pub struct SheetDeformation<'a> {
@@ -345,6 +379,92 @@ impl<'a> SheetDeformation<'a> {
             gradient,
             residual_m: sol.residual,
             iterations: sol.iterations,
+        }
+    }
+
+    /// Backward of one fabric sample (reverse mode): carries dL/dX (its canonical point,
+    /// world axes), dL/dF (its deformation gradient, world axes) and dL/dn (the rest normal
+    /// at its material point, world axes) back to the displacement's node values, added
+    /// to `grad`. Everything the sample's forward pass read from u is differentiated:
+    /// X = x − u(p), F = I + ∇u·K with K = (I + ∇r_in)⁻¹, the rest normal at p, and the
+    /// material point p itself, which moves with the in-plane field by implicit
+    /// differentiation of p + w(p) = y: (I + ∇w) δp = −δu_in(p). Within a cell the
+    /// bilinear ∇u and ∇r change along p only through their mixed derivative.
+    pub fn fabric_backward(
+        &self,
+        point: &FabricPoint,
+        d_canonical: DVec3,
+        d_gradient: DMat3,
+        d_rest_normal: DVec3,
+        grad: &mut NodalGradient,
+    ) {
+        let [s, t] = point.material;
+        let q = self.rest.frame.q;
+        let qt = q.transpose();
+        let g_x = qt * d_canonical;
+        let g_f = qt * d_gradient * q;
+        let stencil = self.u.stencil(s, t);
+        let comp = |c: usize, w: &[f64; 4]| stencil.apply(w, self.u.component(c));
+        let du_ds = DVec3::new(comp(0, &stencil.d_ds), comp(1, &stencil.d_ds), comp(2, &stencil.d_ds));
+        let du_dt = DVec3::new(comp(0, &stencil.d_dt), comp(1, &stencil.d_dt), comp(2, &stencil.d_dt));
+        let u_st = DVec3::new(comp(0, &stencil.d_dsdt), comp(1, &stencil.d_dsdt), comp(2, &stencil.d_dsdt));
+        let rest = self.rest.rest_sample(s, t);
+        let rest_stencil = self.rest.rest_offset().map(|r| (r, r.stencil(s, t)));
+        let r_st = rest_stencil.as_ref().map_or(DVec3::ZERO, |(r, st)| {
+            DVec3::new(st.apply(&st.d_dsdt, r.u_s()), st.apply(&st.d_dsdt, r.u_t()), st.apply(&st.d_dsdt, r.u_n()))
+        });
+        // F's columns for s and t: ∂u/∂(A, B) = [∂u/∂s ∂u/∂t] K.
+        let k = if self.rest.rest_in_plane {
+            DMat2::from_cols(DVec2::new(1.0 + rest.d_ds[0], rest.d_ds[1]), DVec2::new(rest.d_dt[0], 1.0 + rest.d_dt[1]))
+                .inverse()
+        } else {
+            DMat2::IDENTITY
+        };
+        let (h_a, h_b) = (g_f.x_axis, g_f.y_axis);
+        let d_du_ds = h_a * k.x_axis.x + h_b * k.y_axis.x;
+        let d_du_dt = h_a * k.x_axis.y + h_b * k.y_axis.y;
+        // dL/d(∇r): through K (in-plane rows only) and through the rest normal.
+        let mut d_dr_ds = DVec3::ZERO;
+        let mut d_dr_dt = DVec3::ZERO;
+        if self.rest.rest_in_plane {
+            let d_k = DMat2::from_cols(
+                DVec2::new(h_a.dot(du_ds), h_a.dot(du_dt)),
+                DVec2::new(h_b.dot(du_ds), h_b.dot(du_dt)),
+            );
+            let d_j = -(k.transpose() * d_k * k.transpose());
+            d_dr_ds += DVec3::new(d_j.x_axis.x, d_j.x_axis.y, 0.0);
+            d_dr_dt += DVec3::new(d_j.y_axis.x, d_j.y_axis.y, 0.0);
+        }
+        let ps = DVec3::new(1.0 + rest.d_ds[0], rest.d_ds[1], rest.d_ds[2]);
+        let pt = DVec3::new(rest.d_dt[0], 1.0 + rest.d_dt[1], rest.d_dt[2]);
+        let m = ps.cross(pt);
+        let ml = m.length();
+        if ml > 0.0 && ml.is_finite() && d_rest_normal != DVec3::ZERO {
+            let n = m / ml;
+            let g_n = qt * d_rest_normal;
+            let g_m = (g_n - n * n.dot(g_n)) / ml;
+            d_dr_ds += pt.cross(g_m);
+            d_dr_dt += g_m.cross(ps);
+        }
+        // dL/dp: X = x − u(p), and ∇u(p), ∇r(p) through their mixed derivatives.
+        let d_p = DVec2::new(
+            -du_ds.dot(g_x) + d_du_dt.dot(u_st) + d_dr_dt.dot(r_st),
+            -du_dt.dot(g_x) + d_du_ds.dot(u_st) + d_dr_ds.dot(r_st),
+        );
+        // (I + ∇w) δp = −δu_in(p).
+        let a = DMat2::from_cols(
+            DVec2::new(1.0 + rest.d_ds[0] + du_ds.x, rest.d_ds[1] + du_ds.y),
+            DVec2::new(rest.d_dt[0] + du_dt.x, 1.0 + rest.d_dt[1] + du_dt.y),
+        );
+        let det = a.determinant();
+        let via_p = if det.is_finite() && det.abs() > 1e-300 { -(a.transpose().inverse() * d_p) } else { DVec2::ZERO };
+        let d_value = DVec3::new(-g_x.x + via_p.x, -g_x.y + via_p.y, -g_x.z);
+        for (node, ((w, ws), wt)) in
+            stencil.nodes.iter().zip(stencil.weight.iter().zip(&stencil.d_ds).zip(&stencil.d_dt))
+        {
+            for c in 0..3 {
+                grad.components[c][*node] += w * d_value[c] + ws * d_du_ds[c] + wt * d_du_dt[c];
+            }
         }
     }
 

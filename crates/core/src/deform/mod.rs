@@ -14,6 +14,9 @@
 //!   the in-plane solve is a contraction.
 //! - [`polar`]: a robust 3×3 polar decomposition (R orthonormal with det +1 for every
 //!   finite F, singular and inverted ones included).
+//! - [`photometric`]: a deformed view's photometric error and its gradient w.r.t. the
+//!   displacement's node values (through the map, the turned view direction and the
+//!   reshading), what fitting a deformation to photographs descends along.
 //! - [`pick`]: which material point a screen ray touches (a station's fingertip).
 //! - [`sampler`]: world-space ray marching with the canonical occupancy grid, exact under
 //!   deformation (cells that may meet either band are mapped sample by sample).
@@ -25,13 +28,15 @@
 
 pub mod band;
 pub mod canonical_map;
+pub mod photometric;
 pub mod pick;
 pub mod polar;
 pub mod rest_sheet;
 pub mod sampler;
 
 pub use band::{fit_band, measure_band, BandMeasurement, BandOptions};
-pub use canonical_map::{FabricPoint, SampleMap, SheetDeformation, RESIDUAL_TOLERANCE};
+pub use canonical_map::{FabricPoint, NodalGradient, SampleMap, SheetDeformation, RESIDUAL_TOLERANCE};
+pub use photometric::{PhotometricGradient, PixelTarget};
 pub use pick::SheetHit;
 pub use polar::{polar_decomposition, Polar};
 pub use rest_sheet::{check_finite, DeformError, InPlaneConvergence, RestSheet, SlopeBounds};

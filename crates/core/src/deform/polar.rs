@@ -206,6 +206,37 @@ fn givens_qr(b: DMat3) -> (DMat3, [f64; 3]) {
     (q, [get(&t, 0, 0), get(&t, 1, 1), get(&t, 2, 2)])
 }
 
+/// Entry (row `i`, column `j`) of a column-major matrix.
+#[inline]
+fn at(m: DMat3, i: usize, j: usize) -> f64 {
+    m.col(j)[i]
+}
+
+/// The skew matrix [v]× (so [v]× w = v × w).
+#[inline]
+fn skew(v: DVec3) -> DMat3 {
+    DMat3::from_cols(DVec3::new(0.0, v.z, -v.y), DVec3::new(-v.z, 0.0, v.x), DVec3::new(v.y, -v.x, 0.0))
+}
+
+/// Backward of the polar rotation: given dL/dR (`d_rotation`, entry-wise) at F = R S,
+/// dL/dF. From F = R S, Rᵀ dF = Ω S + dS with Ω = Rᵀ dR = [ω]× skew, so
+/// Rᵀ dF − dFᵀ R = Ω S + S Ω = [(tr S · I − S) ω]×; hence ⟨G_R, dR⟩ = ⟨dF, R [v]×⟩ with
+/// v = (tr S · I − S)⁻¹ axial(Rᵀ G_R − G_Rᵀ R). Zero where tr S · I − S is singular (F of
+/// rank ≤ 1 or inverted past a fold: there the rotation is not differentiable).
+pub fn rotation_backward(polar: &Polar, d_rotation: DMat3) -> DMat3 {
+    let r = polar.rotation;
+    let s = polar.stretch;
+    let m = r.transpose() * d_rotation;
+    let axial = DVec3::new(at(m, 2, 1) - at(m, 1, 2), at(m, 0, 2) - at(m, 2, 0), at(m, 1, 0) - at(m, 0, 1));
+    let b = DMat3::from_diagonal(DVec3::splat(s.x_axis.x + s.y_axis.y + s.z_axis.z)) - s;
+    let det = b.determinant();
+    let scale = at(b, 0, 0).abs().max(at(b, 1, 1).abs()).max(at(b, 2, 2).abs());
+    if !(det.is_finite() && det.abs() > 1e-12 * scale.powi(3).max(f64::MIN_POSITIVE)) {
+        return DMat3::ZERO;
+    }
+    r * skew(b.inverse() * axial)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -375,5 +406,37 @@ mod tests {
         assert!(polar_decomposition(f).is_none());
         f.y_axis.z = f64::INFINITY;
         assert!(polar_decomposition(f).is_none());
+    }
+
+    #[test]
+    fn rotation_backward_matches_finite_differences() {
+        let mut rng = Pcg64::seed_from_u64(21);
+        for case in 0..20 {
+            let scale = if case < 10 { 0.05 } else { 0.6 };
+            let f = DMat3::from_cols_array(&std::array::from_fn(|k| {
+                (if k % 4 == 0 { 1.0 } else { 0.0 }) + rng.gen_range(-scale..scale)
+            }));
+            let a = DMat3::from_cols_array(&std::array::from_fn(|_| rng.gen_range(-1.0..1.0)));
+            let loss = |f: DMat3| -> f64 {
+                let r = polar_decomposition(f).expect("finite").rotation;
+                (0..3).map(|j| a.col(j).dot(r.col(j))).sum()
+            };
+            let p = polar_decomposition(f).expect("finite");
+            let g = rotation_backward(&p, a);
+            let h = 1e-6;
+            for j in 0..3 {
+                for i in 0..3 {
+                    let (mut fp, mut fm) = (f, f);
+                    fp.col_mut(j)[i] += h;
+                    fm.col_mut(j)[i] -= h;
+                    let fd = (loss(fp) - loss(fm)) / (2.0 * h);
+                    assert!(
+                        (fd - g.col(j)[i]).abs() < 1e-6 * (1.0 + fd.abs()),
+                        "case {case} F[{i}][{j}]: fd {fd} vs {}",
+                        g.col(j)[i]
+                    );
+                }
+            }
+        }
     }
 }

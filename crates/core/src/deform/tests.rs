@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::config::ModelConfig;
+use crate::deform::photometric::{PhotometricGradient, PixelTarget};
 use crate::model::NerfModel;
 use crate::occupancy::OccupancyGrid;
 use crate::render::RenderOptions;
@@ -388,4 +389,108 @@ fn a_deep_press_leaves_no_density_behind_with_the_measured_band() {
     assert!(cut > 0.1, "the declared 2 cm band should leave a visible ghost: opacity {cut}");
     assert!(kept < 1e-2, "opacity {kept} left at the vacated rest position (floor 1e-2)");
     eprintln!("ghost opacity in front of a 6 cm dent: declared band {cut:.3}, measured band {kept:.2e}");
+}
+
+/// The photometric loss of random targets over `rays` under field `u`, and its gradient.
+fn photometric(model: &NerfModel, rest: &RestSheet, u: &DisplacementField, rays: &[Ray]) -> PhotometricGradient {
+    let map = rest.deform(u, "fit").unwrap_or_else(|e| panic!("{e}"));
+    let sampler = model.deformed_sampler(&map);
+    let mut rng = Pcg64::seed_from_u64(77);
+    let targets: Vec<PixelTarget> = rays
+        .iter()
+        .map(|ray| PixelTarget {
+            ray: *ray,
+            rgb: [rng.gen_range(0.0..1.0), rng.gen_range(0.0..1.0), rng.gen_range(0.0..1.0)],
+            background: [0.9, 0.85, 0.8],
+        })
+        .collect();
+    model.photometric_gradient(&sampler, &targets)
+}
+
+/// Rays at the sheet from the front, grazing ones (80° from the normal) and ones at its
+/// edges, where samples leave the band.
+fn fit_rays(rng: &mut impl Rng) -> Vec<Ray> {
+    let mut rays: Vec<Ray> = (0..160).map(|_| random_ray(rng)).collect();
+    for k in 0..40 {
+        let target = Vec3::new(rng.gen_range(-0.3..0.3), rng.gen_range(-0.4..0.4), 0.0);
+        let side = if k % 2 == 0 { 1.0 } else { -1.0 };
+        let dir = Vec3::new(side * 80f32.to_radians().sin(), 0.05, -(80f32.to_radians().cos())).normalize();
+        rays.push(Ray { origin: target - dir * 1.0, dir });
+    }
+    for k in 0..40 {
+        let edge = if k % 2 == 0 { -0.49 } else { 0.49 };
+        let target = Vec3::new(edge + rng.gen_range(-0.01..0.01), rng.gen_range(-0.6..0.6), 0.0);
+        let origin = Vec3::new(rng.gen_range(-0.3..0.3), rng.gen_range(-0.3..0.3), 1.5);
+        rays.push(Ray { origin, dir: (target - origin).normalize() });
+    }
+    rays
+}
+
+/// d(loss)/d(node value) against central differences, on the nodes with the largest
+/// gradients of each component and some others: the chain through the map (with the
+/// in-plane solve), the turned view direction and, for a lit model, the reshading.
+fn check_photometric_gradient(model: &NerfModel, rest: &RestSheet, u: &DisplacementField, name: &str) {
+    let mut rng = Pcg64::seed_from_u64(31);
+    let rays = fit_rays(&mut rng);
+    let base = photometric(model, rest, u, &rays);
+    assert!(base.fabric_samples > 1000, "{name}: {} fabric samples", base.fabric_samples);
+    let mut checked = 0;
+    let mut worst: f64 = 0.0;
+    for c in 0..3 {
+        let g = &base.gradient.components[c];
+        let mut order: Vec<usize> = (0..g.len()).filter(|&k| g[k] != 0.0).collect();
+        order.sort_by(|a, b| g[*b].abs().total_cmp(&g[*a].abs()));
+        let picks: Vec<usize> = order.iter().take(4).chain(order.iter().skip(4).step_by(7).take(3)).copied().collect();
+        let scale = order.first().map_or(0.0, |&k| g[k].abs());
+        assert!(scale > 0.0, "{name}: component {c} has no gradient");
+        for k in picks {
+            // Piecewise smooth (ReLU kinks, cell faces, samples crossing the band's edge or
+            // an occupancy face): small steps, and the closest of three counts, as a
+            // difference across a jump is not the derivative. Steps of 1e-4 m already move
+            // a few samples across faces.
+            let err = [1e-5, 5e-6, 2.5e-6]
+                .iter()
+                .map(|h| {
+                    let mut up = u.clone();
+                    up.component_mut(c)[k] += h;
+                    let mut dn = u.clone();
+                    dn.component_mut(c)[k] -= h;
+                    let fd = (photometric(model, rest, &up, &rays).loss - photometric(model, rest, &dn, &rays).loss)
+                        / (2.0 * h);
+                    (fd - g[k]).abs() / (g[k].abs() + 0.02 * scale)
+                })
+                .fold(f64::INFINITY, f64::min);
+            worst = worst.max(err);
+            assert!(err < 0.02, "{name}: component {c} node {k}: gradient {} off by {err:.3} (relative)", g[k]);
+            checked += 1;
+        }
+    }
+    eprintln!("{name}: {checked} node values checked, worst relative error {worst:.2e}");
+}
+
+#[test]
+fn photometric_gradient_matches_finite_differences() {
+    let sh = sheet();
+    // A lit model over folds (the rest normal moves with the material point), pressed with
+    // an in-plane pull (the in-plane solve moves the material point).
+    let rest = RestSheet::new(&sh, Some(rest_folds(&sh))).unwrap_or_else(|e| panic!("{e}"));
+    let mut model = small_model(5);
+    model.occupancy = occupancy(&rest, 0.0, 6);
+    let mut light = crate::appearance::SheetLighting::uniform([0.6; 3]);
+    light.coefficients[3] = [-0.4, -0.3, -0.2];
+    light.coefficients[2] = [0.3; 3];
+    model.lighting = Some(light);
+    let press = field(&sh, 0.1, |s, t| {
+        let (ds, dt) = (s - 0.5, t - 0.7);
+        let q = (1.0 - (ds * ds + dt * dt) / 0.16).max(0.0);
+        [-0.01 * q * q * ds, -0.01 * q * q * dt, -0.05 * q * q]
+    });
+    check_photometric_gradient(&model, &rest, &press, "lit, press over folds");
+    // A radiance model over a rest shape with an in-plane part (K = (I + ∇r_in)⁻¹), in wind.
+    let shifted = field(&sh, 0.05, |s, t| [0.004 * (4.0 * t).sin(), 0.003 * (5.0 * s).cos(), 0.006 * (9.0 * s).sin()]);
+    let rest = RestSheet::new(&sh, Some(shifted)).unwrap_or_else(|e| panic!("{e}"));
+    model.lighting = None;
+    model.occupancy = occupancy(&rest, 0.0, 7);
+    let wind = field(&sh, 0.1, |s, t| [0.003 * t, 0.002 * s, 0.03 * (1.0 - t / 1.4) * (6.0 * s).sin()]);
+    check_photometric_gradient(&model, &rest, &wind, "radiance, wind over an in-plane rest offset");
 }

@@ -282,6 +282,44 @@ impl HashGrid {
         }
     }
 
+    /// Accumulates dL/d(position) for a block: `d_out` is dL/d(encoding) `[n × L·F]`, the
+    /// gradient w.r.t. each unit-cube position is added to `d_pos`. The derivative of the
+    /// trilinear interpolant actually sampled (per cell), as
+    /// [`encode_with_jacobian`](Self::encode_with_jacobian); what a fit of the deformation
+    /// needs to move a sample's canonical point.
+    pub fn position_gradient_batch(&self, positions: &[[f32; 3]], d_out: &[f32], d_pos: &mut [[f32; 3]]) {
+        let f = self.features();
+        let d = self.output_dim();
+        for (l, level) in self.levels.iter().enumerate() {
+            let n = level.resolution as f32;
+            for ((p, g), dp) in positions.iter().zip(d_out.chunks_exact(d)).zip(d_pos.iter_mut()) {
+                let gl = &g[l * f..(l + 1) * f];
+                let (idx, frac, _) = level.cell(*p);
+                for c in 0..8 {
+                    let e = &self.params[idx[c] as usize * f..idx[c] as usize * f + f];
+                    let ge: f32 = e.iter().zip(gl).map(|(a, b)| a * b).sum();
+                    if ge == 0.0 {
+                        continue;
+                    }
+                    let mut lin = [0f32; 3];
+                    let mut dlin = [0f32; 3];
+                    for a in 0..3 {
+                        if (c >> a) & 1 == 1 {
+                            lin[a] = frac[a];
+                            dlin[a] = n;
+                        } else {
+                            lin[a] = 1.0 - frac[a];
+                            dlin[a] = -n;
+                        }
+                    }
+                    dp[0] += ge * dlin[0] * lin[1] * lin[2];
+                    dp[1] += ge * lin[0] * dlin[1] * lin[2];
+                    dp[2] += ge * lin[0] * lin[1] * dlin[2];
+                }
+            }
+        }
+    }
+
     /// The encoding of `p` and its Jacobian w.r.t. the unit-cube position: `jac` is
     /// row-major `[L·F × 3]` (∂out_k/∂p_a). Used for normals and deformation.
     pub fn encode_with_jacobian(&self, p: [f32; 3], out: &mut [f32], jac: &mut [f32]) {

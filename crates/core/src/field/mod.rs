@@ -14,7 +14,7 @@ use crate::config::ModelConfig;
 use glam::Vec3;
 use rand::Rng;
 use selvedge_types::camera::Aabb;
-use sh::{sh_degree4, SH_COEFFS};
+use sh::{sh_degree4, sh_degree4_jacobian, SH_COEFFS};
 
 /// Width of the density MLP's output: log-density plus 15 geometry features.
 pub const DENSITY_OUT: usize = 16;
@@ -91,6 +91,7 @@ pub struct FieldBatch {
     d_colour_out: Vec<f32>,
     d_colour_in: Vec<f32>,
     d_enc: Vec<f32>,
+    weight_scratch: Vec<f32>,
 }
 
 impl FieldBatch {
@@ -261,6 +262,63 @@ impl NerfField {
         self.grid.backward_batch(&b.positions, &b.d_enc, &mut g.grid, &mut g.touched);
     }
 
+    /// Backward pass w.r.t. the inputs after [`forward`](Self::forward) on the same batch:
+    /// given dL/dσ and dL/d(rgb) per sample, writes dL/d(position) (unit-cube coordinates)
+    /// to `d_pos` and dL/d(direction) (of the direction as given, not projected onto the
+    /// sphere) to `d_dir`, one per sample. The parameters stay as they are: this is what
+    /// carries a photometric error back into where a deformation put the samples.
+    pub fn backward_inputs(
+        &self,
+        b: &mut FieldBatch,
+        d_sigma: &[f32],
+        d_rgb: &[f32],
+        d_pos: &mut Vec<[f32; 3]>,
+        d_dir: &mut Vec<[f32; 3]>,
+    ) {
+        let n = b.len();
+        b.d_colour_out.clear();
+        b.d_colour_out.extend(d_rgb[..n * 3].iter().zip(&b.rgb).map(|(d, c)| d * c * (1.0 - c)));
+        b.d_colour_in.resize(n * COLOUR_IN, 0.0);
+        let mut scratch = std::mem::take(&mut b.weight_scratch);
+        scratch.clear();
+        scratch.resize(self.colour.params.len().max(self.density.params.len()), 0.0);
+        let colour_len = self.colour.params.len();
+        self.colour.backward(
+            &b.colour_in,
+            n,
+            &mut b.col,
+            &b.d_colour_out,
+            &mut scratch[..colour_len],
+            Some(&mut b.d_colour_in),
+        );
+        d_dir.clear();
+        d_dir.extend((0..n).map(|s| {
+            let jac = sh_degree4_jacobian(b.dirs[s]);
+            let d_sh = &b.d_colour_in[s * COLOUR_IN..s * COLOUR_IN + SH_COEFFS];
+            let mut g = [0f32; 3];
+            for (k, row) in jac.iter().enumerate() {
+                for a in 0..3 {
+                    g[a] += d_sh[k] * row[a];
+                }
+            }
+            g
+        }));
+        b.d_dens_out.resize(n * DENSITY_OUT, 0.0);
+        for s in 0..n {
+            let row = &mut b.d_dens_out[s * DENSITY_OUT..(s + 1) * DENSITY_OUT];
+            row[0] = d_sigma[s] * b.sigma[s];
+            row[1..].copy_from_slice(&b.d_colour_in[s * COLOUR_IN + SH_COEFFS..(s + 1) * COLOUR_IN]);
+        }
+        let d = self.grid.output_dim();
+        b.d_enc.resize(n * d, 0.0);
+        let density_len = self.density.params.len();
+        self.density.backward(&b.enc, n, &mut b.dens, &b.d_dens_out, &mut scratch[..density_len], Some(&mut b.d_enc));
+        b.weight_scratch = scratch;
+        d_pos.clear();
+        d_pos.resize(n, [0.0; 3]);
+        self.grid.position_gradient_batch(&b.positions, &b.d_enc, d_pos);
+    }
+
     /// Density at a unit-cube point and its gradient w.r.t. that point (the outward normal
     /// of a surface is −∇σ / |∇σ| after the unit-cube → world scale).
     pub fn density_with_gradient(&self, p: [f32; 3]) -> (f32, [f32; 3]) {
@@ -395,6 +453,60 @@ mod tests {
             pm[a] -= h;
             let fd = (eval(pp) - eval(pm)) / (2.0 * h);
             assert!((fd - g[a]).abs() < 2e-2 * (1.0 + fd.abs()), "axis {a}: fd {fd} vs {}", g[a]);
+        }
+    }
+
+    /// L = Σ a_s σ_s + Σ b_sc rgb_sc w.r.t. each sample's position and direction.
+    #[test]
+    fn input_gradients_match_finite_differences() {
+        let f = field();
+        let mut b = batch();
+        let n = b.len();
+        let a: Vec<f32> = (0..n).map(|s| 0.3 - 0.1 * s as f32).collect();
+        let c: Vec<f32> = (0..n * 3).map(|i| ((i % 5) as f32 - 2.0) * 0.2).collect();
+        let loss = |b: &mut FieldBatch| -> f64 {
+            f.forward(b);
+            let ls: f64 = b.sigma.iter().zip(&a).map(|(s, w)| *s as f64 * *w as f64).sum();
+            let lc: f64 = b.rgb.iter().zip(&c).map(|(s, w)| *s as f64 * *w as f64).sum();
+            ls + lc
+        };
+        loss(&mut b);
+        let (mut d_pos, mut d_dir) = (Vec::new(), Vec::new());
+        f.backward_inputs(&mut b, &a, &c, &mut d_pos, &mut d_dir);
+        let h = 1e-4f32;
+        // The interpolant has kinks on every level's cell faces: check the samples whose
+        // difference stencil stays inside one cell of every level.
+        let inside_cells = |p: [f32; 3]| {
+            f.grid
+                .levels()
+                .iter()
+                .all(|l| l.cell(p).1.iter().all(|fr| fr.min(1.0 - fr) > 4.0 * h * l.resolution as f32))
+        };
+        let checked: Vec<usize> = (0..n).filter(|&s| inside_cells(b.positions[s])).collect();
+        assert!(checked.len() >= 2, "only {} samples away from cell faces", checked.len());
+        for &s in &checked {
+            for ax in 0..3 {
+                for (which, grad) in [("position", d_pos[s][ax]), ("direction", d_dir[s][ax])] {
+                    // The MLPs' ReLUs add kinks too: the closest of three step sizes counts
+                    // (a difference across a kink is not the derivative).
+                    let fd = |h: f32| {
+                        let (mut bp, mut bm) = (b.clone(), b.clone());
+                        if which == "position" {
+                            bp.positions[s][ax] += h;
+                            bm.positions[s][ax] -= h;
+                        } else {
+                            bp.dirs[s][ax] += h;
+                            bm.dirs[s][ax] -= h;
+                        }
+                        (loss(&mut bp) - loss(&mut bm)) / (2.0 * h as f64)
+                    };
+                    let err = [h, 0.5 * h, 0.25 * h]
+                        .map(|h| (fd(h) - grad as f64).abs() / (1.0 + fd(h).abs()))
+                        .into_iter()
+                        .fold(f64::INFINITY, f64::min);
+                    assert!(err < 1e-2, "sample {s} {which} axis {ax}: relative error {err} ({grad}, fd {})", fd(h));
+                }
+            }
         }
     }
 

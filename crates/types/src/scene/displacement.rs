@@ -161,9 +161,68 @@ impl DisplacementField {
         out
     }
 
+    /// The bilinear stencil at (s, t): the four nodes the sample reads and their weights
+    /// with the weights' derivatives, the linear map from node values to the value,
+    /// gradient and mixed derivative of [`sample_with_gradient`](Self::sample_with_gradient)'s
+    /// interpolant. What a fit needs to carry a gradient at a point back to the nodes.
+    pub fn stencil(&self, s: f64, t: f64) -> Stencil {
+        let (i, a, ds_scale) = cell_of(s, self.nx, self.width);
+        let (j, b, dt_scale) = cell_of(t, self.ny, self.height);
+        let k00 = j * self.nx + i;
+        Stencil {
+            nodes: [k00, k00 + 1, k00 + self.nx, k00 + self.nx + 1],
+            weight: [(1.0 - a) * (1.0 - b), a * (1.0 - b), (1.0 - a) * b, a * b],
+            d_ds: [-(1.0 - b) * ds_scale, (1.0 - b) * ds_scale, -b * ds_scale, b * ds_scale],
+            d_dt: [-(1.0 - a) * dt_scale, -a * dt_scale, (1.0 - a) * dt_scale, a * dt_scale],
+            d_dsdt: [ds_scale * dt_scale, -ds_scale * dt_scale, -ds_scale * dt_scale, ds_scale * dt_scale],
+        }
+    }
+
+    /// The node values of component `c` (0 = u_s, 1 = u_t, 2 = u_n), s varying fastest.
+    pub fn component(&self, c: usize) -> &[f64] {
+        match c {
+            0 => &self.u_s,
+            1 => &self.u_t,
+            _ => &self.u_n,
+        }
+    }
+
+    /// Mutable node values of component `c` (as [`component`](Self::component)).
+    pub fn component_mut(&mut self, c: usize) -> &mut [f64] {
+        match c {
+            0 => &mut self.u_s,
+            1 => &mut self.u_t,
+            _ => &mut self.u_n,
+        }
+    }
+
     /// Largest |component| over all nodes (0 for a zero field).
     pub fn max_abs(&self) -> f64 {
         self.u_s.iter().chain(&self.u_t).chain(&self.u_n).fold(0.0f64, |m, v| m.max(v.abs()))
+    }
+}
+
+/// The four nodes a bilinear sample at one point reads (flat indices, s fastest) and the
+/// weights of their values in the sample's value, ∂/∂s, ∂/∂t and ∂²/∂s∂t (zero along an
+/// axis where the point lies outside the domain, as the clamped field is constant there).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stencil {
+    /// Flat node indices: (i, j), (i+1, j), (i, j+1), (i+1, j+1).
+    pub nodes: [usize; 4],
+    /// Weight of each node in the value.
+    pub weight: [f64; 4],
+    /// Weight of each node in ∂u/∂s.
+    pub d_ds: [f64; 4],
+    /// Weight of each node in ∂u/∂t.
+    pub d_dt: [f64; 4],
+    /// Weight of each node in ∂²u/∂s∂t (constant over a cell).
+    pub d_dsdt: [f64; 4],
+}
+
+impl Stencil {
+    /// Σ_k w_k v[node_k] for one of the weight rows and one component's node values.
+    pub fn apply(&self, weights: &[f64; 4], values: &[f64]) -> f64 {
+        (0..4).map(|k| weights[k] * values[self.nodes[k]]).sum()
     }
 }
 

@@ -16,6 +16,6 @@ mod spec;
 mod tests;
 
 pub use csv::DISPLACEMENT_CSV_HEADER;
-pub use displacement::{DisplacementField, FieldSample};
+pub use displacement::{DisplacementField, FieldSample, Stencil};
 pub use error::SceneError;
 pub use spec::{BoundarySpec, EdgeCondition, MaterialSpec, PrestressSpec, SceneSpec, SheetSpec, SCENE_FORMAT};

@@ -320,3 +320,26 @@ fn csv_file_round_trip() {
     assert_eq!(SceneSpec::load(&sp).ok(), Some(s));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn stencil_reproduces_the_bilinear_sample_and_its_mixed_derivative() {
+    let f = DisplacementField::from_fn(5, 4, 1.0, 0.6, |s, t| {
+        [0.01 * s * t, (3.0 * s).sin() * 0.02, 0.03 * (s - 0.4) * (t - 0.2) + 0.01 * s * s]
+    })
+    .expect("field");
+    for &(s, t) in &[(0.13, 0.07), (0.5, 0.31), (0.99, 0.59), (-0.1, 0.3), (0.4, 0.7)] {
+        let st = f.stencil(s, t);
+        let smp = f.sample_with_gradient(s, t);
+        for c in 0..3 {
+            let v = f.component(c);
+            assert!((st.apply(&st.weight, v) - smp.value[c]).abs() < 1e-15, "value at ({s}, {t})");
+            assert!((st.apply(&st.d_ds, v) - smp.d_ds[c]).abs() < 1e-13, "d/ds at ({s}, {t})");
+            assert!((st.apply(&st.d_dt, v) - smp.d_dt[c]).abs() < 1e-13, "d/dt at ({s}, {t})");
+            // The mixed derivative: the change of ∂u/∂s along t, inside one cell.
+            let h = 1e-6;
+            let (a, b) = (f.sample_with_gradient(s, t + h).d_ds[c], f.sample_with_gradient(s, t - h).d_ds[c]);
+            let fd = (a - b) / (2.0 * h);
+            assert!((st.apply(&st.d_dsdt, v) - fd).abs() < 1e-6 * (1.0 + fd.abs()), "d2/dsdt at ({s}, {t})");
+        }
+    }
+}
