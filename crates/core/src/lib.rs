@@ -11,6 +11,7 @@
 //! `selvedge-perception`, `selvedge-mock`, `selvedge-display` or `selvedge-synth`
 //! (training runs offline, without devices or a window).
 
+pub mod analytic;
 pub mod appearance;
 pub mod checkpoint;
 pub mod config;

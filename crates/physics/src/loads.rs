@@ -97,6 +97,32 @@ impl LoadCase {
     }
 }
 
+impl PointLoad {
+    /// The derivatives of this load's transverse load vector (all dofs of `mesh`) with
+    /// respect to its position s, its position t and its normal force f_n: what an
+    /// adjoint solve contracts against to fit a contact load to observations. The contact
+    /// quadrature moves rigidly with the load (its rule depends only on the radius and the
+    /// element size at the centre, constant on a uniform mesh), so
+    /// ∂f/∂s = f_n Σ w_q ∂N/∂s(p_q), ∂f/∂t likewise and ∂f/∂f_n = Σ w_q N(p_q).
+    pub fn normal_load_gradients(&self, mesh: &SheetMesh) -> [Vec<f64>; 3] {
+        let n = mesh.node_count() * DOFS_PER_NODE;
+        let mut g = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+        if !(self.at.iter().all(|x| x.is_finite()) && self.force[2].is_finite()) {
+            return g;
+        }
+        let f = self.force[2];
+        for (pos, w) in contact_points(self, mesh) {
+            let sh = mesh.shape(pos[0], pos[1]);
+            for k in 0..16 {
+                g[0][sh.dofs[k]] += w * f * sh.ns[k];
+                g[1][sh.dofs[k]] += w * f * sh.nt[k];
+                g[2][sh.dofs[k]] += w * sh.n[k];
+            }
+        }
+        g
+    }
+}
+
 /// The contact pressure per unit force at distance `rho` from the centre of a contact of
 /// radius `r` (integrates to 1 over the disc).
 pub fn contact_pressure(rho: f64, r: f64) -> f64 {

@@ -203,6 +203,25 @@ impl SheetSolver {
         Ok((sys, f.as_ref().map_err(|e| PhysicsError::Numerical(e.clone()))?))
     }
 
+    /// Solves K x = b for the transverse system, b and x over every transverse dof of the
+    /// mesh (fixed dofs of b are ignored and come back zero). K is symmetric, so this is
+    /// also the adjoint solve that carries dL/du back to dL/df: one solve with the
+    /// factor for any number of load parameters.
+    pub fn solve_transverse(&self, rhs: &[f64]) -> Result<Vec<f64>, PhysicsError> {
+        let n = self.mesh.node_count() * DOFS_PER_NODE;
+        if rhs.len() != n {
+            return Err(PhysicsError::Unsupported(format!(
+                "a transverse right-hand side has {n} entries on this mesh (found {})",
+                rhs.len()
+            )));
+        }
+        let mut x = self.transverse_map.restrict(rhs);
+        if x.iter().any(|&v| v != 0.0) {
+            self.transverse_factor()?.solve_in_place(&mut x);
+        }
+        Ok(self.transverse_map.expand(&x))
+    }
+
     /// The static displacement under `load`.
     pub fn solve(&self, load: &LoadCase) -> Result<SheetDisplacement, PhysicsError> {
         let vectors = load.vectors(&self.mesh, self.sheet.material.areal_density());

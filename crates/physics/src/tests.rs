@@ -500,3 +500,46 @@ fn fast_modal_forces_equal_the_full_projection() {
         assert!((fast[k] - slow).abs() < 1e-9 * (slow.abs() + 1e-6), "mode {k}: {} vs {slow}", fast[k]);
     }
 }
+
+/// The adjoint gradient of J(u) = Σ g_i u_n(x_i) (u the static solution under a fingertip
+/// contact) w.r.t. the contact's position and force, against central differences of full
+/// solves: what fitting a load to observations descends along.
+#[test]
+fn contact_load_adjoint_gradient_matches_finite_differences() {
+    let s = hanging([1.0, 1.4], material(5e6, 0.3, 0.3, 1e-3, None, 0.01), 32);
+    let probes: Vec<([f64; 2], f64)> =
+        (0..40).map(|k| ([0.1 + 0.02 * k as f64, 0.2 + 0.025 * k as f64], ((k % 7) as f64 - 3.0) * 0.1)).collect();
+    let j = |load: &PointLoad| -> f64 {
+        let u = s.solve(&LoadCase { points: vec![*load], ..Default::default() }).unwrap_or_else(|e| panic!("{e}"));
+        probes.iter().map(|(p, g)| g * u.sample(p[0], p[1])[2]).sum()
+    };
+    let load = PointLoad { at: [0.43, 0.61], force: [0.0, 0.0, -0.8], radius: 0.012 };
+    // dJ/du over the dofs, one adjoint solve, then contract with df/dθ.
+    let mesh = s.mesh();
+    let mut dj_du = vec![0.0; mesh.node_count() * mesh::DOFS_PER_NODE];
+    for (p, g) in &probes {
+        let sh = mesh.shape(p[0], p[1]);
+        for k in 0..16 {
+            dj_du[sh.dofs[k]] += g * sh.n[k];
+        }
+    }
+    let lambda = s.solve_transverse(&dj_du).unwrap_or_else(|e| panic!("{e}"));
+    let df = load.normal_load_gradients(mesh);
+    let grad: Vec<f64> = df.iter().map(|d| d.iter().zip(&lambda).map(|(a, b)| a * b).sum()).collect();
+    for (k, h) in [(0usize, 1e-5), (1, 1e-5), (2, 1e-4)] {
+        let (mut up, mut dn) = (load, load);
+        if k < 2 {
+            up.at[k] += h;
+            dn.at[k] -= h;
+        } else {
+            up.force[2] += h;
+            dn.force[2] -= h;
+        }
+        let fd = (j(&up) - j(&dn)) / (2.0 * h);
+        assert!(
+            (fd - grad[k]).abs() < 1e-5 * (fd.abs() + 1e-9) + 1e-12,
+            "parameter {k}: fd {fd} vs adjoint {}",
+            grad[k]
+        );
+    }
+}

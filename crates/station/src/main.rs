@@ -26,6 +26,8 @@ enum Command {
     Render(cmd::render::RenderArgs),
     /// Bake a trained model onto its sheet's surface for the surface renderer.
     Bake(cmd::bake::BakeArgs),
+    /// Recover how the fabric moved from views of it deformed (grid, modes or a contact load).
+    FitDeformation(cmd::fit::FitDeformationArgs),
     /// Score rendered views against a split's images (PSNR, SSIM).
     Eval(cmd::eval::EvalArgs),
     /// Signal filters over CSV streams (One Euro).
@@ -90,6 +92,7 @@ fn main() -> ExitCode {
         Command::Train(a) => cmd::train::run(a).map(|_| ()),
         Command::Render(a) => cmd::render::run(a).map(|_| ()),
         Command::Bake(a) => cmd::bake::run(a).map(|_| ()),
+        Command::FitDeformation(a) => cmd::fit::run(a).map(|_| ()),
         Command::Eval(a) => cmd::eval::run(a).map(|_| ()),
         Command::Filter(a) => cmd::filter::run(a),
         Command::Hid(a) => cmd::hid::run(a),

@@ -5,7 +5,7 @@
 //! Forward, per ray: the deformed march of [`super::sampler`] (the same lattice, the same
 //! classification), the field at each sample's canonical point seen along Rᵀd, a lit
 //! model's reshading at F⁻ᵀn, and the compositing of eqs. 4–5 over the target's
-//! background. The loss is the mean over rays of ‖C − C*‖². Backward, in reverse order:
+//! background. The loss is the mean over rays of w ‖C − C*‖² (w a pixel's weight). Backward, in reverse order:
 //! [`composite_backward`], [`Reshading::apply_backward`] and
 //! [`Reshading::factor_backward`], [`deformed_normal_backward`], the field's input
 //! gradients ([`crate::field::NerfField::backward_inputs`]: position and view direction),
@@ -39,12 +39,16 @@ pub struct PixelTarget {
     pub rgb: [f32; 3],
     /// The background the observation and the render are composited on.
     pub background: [f32; 3],
+    /// The pixel's weight in the loss (1, or an importance weight 1/(N p) for pixels
+    /// drawn with probability p from N).
+    pub weight: f32,
 }
 
 /// The loss over a set of pixels and its gradient.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhotometricGradient {
-    /// Mean over rays of ‖C − C*‖² (C composited on the pixel's background).
+    /// Mean over rays of w ‖C − C*‖² (C composited on the pixel's background, w the
+    /// pixel's weight).
     pub loss: f64,
     /// dL/d(node value) of the displacement field.
     pub gradient: NodalGradient,
@@ -159,7 +163,7 @@ impl NerfModel {
             s.spans.push((start, s.samples.len()));
         }
         if s.samples.is_empty() {
-            return (tile.iter().map(|t| sq_error(t.background, t.rgb)).sum(), 0);
+            return (tile.iter().map(|t| f64::from(t.weight) * sq_error(t.background, t.rgb)).sum(), 0);
         }
         self.field.forward(&mut s.batch);
         // A lit model shades every fabric sample at its deformed normal.
@@ -191,8 +195,8 @@ impl NerfModel {
         let mut loss = 0.0;
         for (target, &(a, b)) in tile.iter().zip(&s.spans) {
             let out = composite(&s.batch.sigma[a..b], &s.shaded[3 * a..3 * b], dt, target.background);
-            loss += sq_error(out.rgb, target.rgb);
-            let d_out: [f32; 3] = std::array::from_fn(|c| 2.0 * (out.rgb[c] - target.rgb[c]));
+            loss += f64::from(target.weight) * sq_error(out.rgb, target.rgb);
+            let d_out: [f32; 3] = std::array::from_fn(|c| 2.0 * target.weight * (out.rgb[c] - target.rgb[c]));
             composite_backward(
                 &s.batch.sigma[a..b],
                 &s.shaded[3 * a..3 * b],

@@ -402,6 +402,7 @@ fn photometric(model: &NerfModel, rest: &RestSheet, u: &DisplacementField, rays:
             ray: *ray,
             rgb: [rng.gen_range(0.0..1.0), rng.gen_range(0.0..1.0), rng.gen_range(0.0..1.0)],
             background: [0.9, 0.85, 0.8],
+            weight: rng.gen_range(0.5..2.0),
         })
         .collect();
     model.photometric_gradient(&sampler, &targets)

@@ -5,6 +5,7 @@ pub mod demo;
 pub mod devices;
 pub mod eval;
 pub mod filter;
+pub mod fit;
 pub mod flags;
 pub mod hid;
 pub mod imu;

@@ -1,0 +1,135 @@
+//! Fits on the analytic slab model (no training): views of it pressed by a known contact
+//! (8-bit images, as photographs are), then the press recovered from them by each basis.
+
+use glam::Vec3;
+use selvedge_core::analytic::{slab_model, slab_sheet, SLAB_Z};
+use selvedge_core::deform::RestSheet;
+use selvedge_core::model::NerfModel;
+use selvedge_core::render::RenderOptions;
+use selvedge_core::rgba::RgbaImage;
+use selvedge_fit::{fit_deformation, Basis, FitOptions, FitViews, GridBasis, LoadBasis, ModeBasis};
+use selvedge_physics::{Material, Prestress, Sheet};
+use selvedge_types::camera::Camera;
+use selvedge_types::materials::MaterialValues;
+use selvedge_types::scene::{BoundarySpec, DisplacementField, EdgeCondition};
+use selvedge_types::MonotonicClock;
+
+/// The slab's sheet as an elastic sheet: pinned all round, tensioned, cotton-like.
+fn physics_sheet() -> Sheet {
+    let spec = slab_sheet();
+    let material = Material::new(MaterialValues {
+        young_modulus_pa: 5e6,
+        poisson_ratio: 0.3,
+        areal_density_kg_m2: 0.2,
+        thickness_m: 5e-4,
+        bending_rigidity_n_m: None,
+        damping_ratio: 0.02,
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    let p = EdgeCondition::Pinned;
+    Sheet {
+        size: [spec.width_m, spec.height_m],
+        boundary: BoundarySpec { s_min: p, s_max: p, t_min: p, t_max: p },
+        material,
+        prestress: Prestress::uniform([20.0, 20.0]),
+    }
+}
+
+fn cameras() -> Vec<Camera> {
+    (0..8)
+        .map(|k| {
+            let (angle, tilt) = (k as f32 * 0.8, 0.2 + 0.35 * (k % 3) as f32);
+            let eye = Vec3::new(1.5 * tilt.sin() * angle.cos(), 1.5 * tilt.sin() * angle.sin(), 1.5 * tilt.cos());
+            Camera::look_at(eye, Vec3::new(0.0, 0.0, SLAB_Z), Vec3::Y, 0.75, 56, 56)
+        })
+        .collect()
+}
+
+/// The model's views of its sheet deformed by `u`, as 8-bit images.
+fn observe(model: &NerfModel, rest: &RestSheet, u: &DisplacementField, cams: &[Camera]) -> Vec<RgbaImage> {
+    let map = rest.deform(u, "truth").unwrap_or_else(|e| panic!("{e}"));
+    let sampler = model.deformed_sampler(&map);
+    cams.iter()
+        .map(|c| {
+            let v = model.render_deformed(c, &sampler, &RenderOptions::default()).view;
+            RgbaImage::from_rgba_f32(v.width, v.height, &v.rgba).unwrap_or_else(|e| panic!("{e}"))
+        })
+        .collect()
+}
+
+fn rms_u_n(a: &DisplacementField, b: &DisplacementField) -> f64 {
+    let (an, bn) = (a.u_n(), b.u_n());
+    (an.iter().zip(bn).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / an.len() as f64).sqrt()
+}
+
+#[test]
+fn a_press_is_recovered_from_views_by_the_load_grid_and_mode_bases() {
+    let model = slab_model();
+    let rest = RestSheet::new(&slab_sheet(), None).unwrap_or_else(|e| panic!("{e}"));
+    let sheet = physics_sheet();
+    // The truth: a fingertip at (0.72, 0.43) pressing 4 cm deep.
+    let probe = LoadBasis::new(&sheet, 0.01, [0.72, 0.43], 0.04).unwrap_or_else(|e| panic!("{e}"));
+    let truth_params = probe.initial();
+    let truth = probe.field(&truth_params).unwrap_or_else(|e| panic!("{e}"));
+    let peak = truth.u_n().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!((peak - 0.04).abs() < 0.01, "the truth presses {peak} m");
+    let cams = cameras();
+    let images = observe(&model, &rest, &truth, &cams);
+    let views = FitViews::from_images(
+        &model,
+        cams.iter().zip(&images).enumerate().map(|(k, (c, im))| (format!("v{k}"), *c, im)),
+        [1.0; 3],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(views.rest_difference() > 0.003, "the press does not show: {}", views.rest_difference());
+    let zero = DisplacementField::zeros(2, 2, sheet.size[0], sheet.size[1]).unwrap_or_else(|e| panic!("{e}"));
+    let at_rest = rest.deform(&zero, "rest").unwrap_or_else(|e| panic!("{e}"));
+    let centre = views.change_centre(&at_rest, 0.02).unwrap_or_else(|| panic!("no change seen"));
+    eprintln!("change centre {centre:?}");
+    assert!((centre[0] - 0.72).hypot(centre[1] - 0.43) < 0.1, "the change is seen at {centre:?}");
+    let clock = MonotonicClock::new();
+    let options =
+        FitOptions { iterations: 120, seconds: 600.0, batch: 2048, report_pixels: 8000, ..FitOptions::default() };
+
+    // The load: the issue asks for 2 cm and 10 %; views rendered by the same model leave
+    // only 8-bit rounding and batch noise, so much tighter holds.
+    let basis = LoadBasis::new(&sheet, 0.01, centre, 0.005).unwrap_or_else(|e| panic!("{e}"));
+    let fit =
+        fit_deformation(&clock, &model, &rest, &views, &basis, &options, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    let p = &fit.params;
+    let (dist, force_err) = ((p[0] - 0.72).hypot(p[1] - 0.43), (p[2] / truth_params[2] - 1.0).abs());
+    eprintln!(
+        "load: at ({:.4}, {:.4}) ({:.1} mm off), force {:.4} vs {:.4} N ({:.1} %), loss {:.3e} → {:.3e}, u_n RMS {:.2} mm",
+        p[0],
+        p[1],
+        1e3 * dist,
+        p[2],
+        truth_params[2],
+        100.0 * force_err,
+        fit.loss_initial,
+        fit.loss_final,
+        1e3 * rms_u_n(&fit.field, &truth)
+    );
+    assert!(fit.loss_final < 0.3 * fit.loss_initial, "{} → {}", fit.loss_initial, fit.loss_final);
+    assert!(dist < 0.005 && force_err < 0.03, "load off by {dist} m and {force_err} in force");
+
+    // The grid: u_n within 3 mm RMS over the sheet asked for; 1 mm here.
+    let grid = GridBasis::new(&sheet, 1e-4);
+    let fit = fit_deformation(&clock, &model, &rest, &views, &grid, &options, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    let rms = rms_u_n(&fit.field, &truth);
+    eprintln!("grid: u_n RMS {:.2} mm, loss {:.3e} → {:.3e}", 1e3 * rms, fit.loss_initial, fit.loss_final);
+    assert!(rms < 1e-3, "grid RMS {rms} m");
+
+    // The modes: smooth by construction, they at least get the sheet closer than at rest.
+    let modes = ModeBasis::new(&sheet, 24).unwrap_or_else(|e| panic!("{e}"));
+    let fit =
+        fit_deformation(&clock, &model, &rest, &views, &modes, &options, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    let rms = rms_u_n(&fit.field, &truth);
+    let rest_rms = rms_u_n(&zero_like(&truth), &truth);
+    eprintln!("modes: u_n RMS {:.2} mm (at rest {:.2} mm)", 1e3 * rms, 1e3 * rest_rms);
+    assert!(rms < 0.7 * rest_rms, "modes RMS {rms} vs {rest_rms} at rest");
+}
+
+fn zero_like(f: &DisplacementField) -> DisplacementField {
+    DisplacementField::zeros(f.nx(), f.ny(), f.width(), f.height()).unwrap_or_else(|e| panic!("{e}"))
+}

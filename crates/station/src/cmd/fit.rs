@@ -1,0 +1,343 @@
+//! `selvedge fit-deformation`: how the fabric moved, recovered from views of it deformed
+//! (selvedge-fit): the displacement that makes the trained rest model's deformed renders
+//! match the photographs, in a grid, modal or contact-load basis.
+
+use crate::output::print_json;
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use selvedge_core::checkpoint;
+use selvedge_core::dataset::Dataset;
+use selvedge_core::deform::RestSheet;
+use selvedge_core::metrics::psnr;
+use selvedge_core::render::RenderOptions;
+use selvedge_fit::{
+    fit_deformation, Basis, BasisKind, FitOptions, FitViews, GridBasis, LoadBasis, ModeBasis, ViewSelection,
+};
+use selvedge_physics::{builtin_materials, Sheet};
+use selvedge_types::load::{LoadSpec, PointLoadSpec};
+use selvedge_types::scene::{DisplacementField, SceneSpec};
+use selvedge_types::MonotonicClock;
+use std::path::{Path, PathBuf};
+
+/// `--basis`.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BasisArg {
+    /// u_n at every node of the sheet's grid, with a bending prior.
+    Grid,
+    /// The sheet's lowest transverse modes.
+    Modes,
+    /// One fingertip contact through the static solver (an equilibrium by construction).
+    Load,
+}
+
+/// Arguments of `selvedge fit-deformation`.
+#[derive(Args, Debug, Clone)]
+pub struct FitDeformationArgs {
+    /// The trained rest model (safetensors).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// The dataset: its scene.toml gives the sheet and its material, split `--split` the
+    /// deformed views.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// The split holding the deformed views (e.g. deformed_test).
+    #[arg(long)]
+    pub split: String,
+    /// Comma-separated frame indices of the split to fit to (all when absent).
+    #[arg(long)]
+    pub views: Option<String>,
+    /// The fitted displacement field (DESIGN §8 CSV).
+    #[arg(long, value_name = "FIELD.csv")]
+    pub out: PathBuf,
+    /// What is fitted.
+    #[arg(long, value_enum, default_value_t = BasisArg::Load)]
+    pub basis: BasisArg,
+    /// With `--basis load`: where to write the fitted load (load.toml; default: next to
+    /// --out as <stem>.load.toml).
+    #[arg(long, value_name = "load.toml")]
+    pub load_out: Option<PathBuf>,
+    /// Most descent steps.
+    #[arg(long, default_value_t = FitOptions::default().iterations)]
+    pub iterations: usize,
+    /// Wall-clock budget, seconds.
+    #[arg(long, default_value_t = FitOptions::default().seconds)]
+    pub seconds: f64,
+    /// Pixels per step.
+    #[arg(long, default_value_t = FitOptions::default().batch)]
+    pub batch: usize,
+    /// Learning-rate factor.
+    #[arg(long, default_value_t = 1.0)]
+    pub learning_rate: f64,
+    /// Modes of `--basis modes`.
+    #[arg(long, default_value_t = 48)]
+    pub modes: usize,
+    /// Weight of the grid basis's bending prior.
+    #[arg(long, default_value_t = 1e-4)]
+    pub prior: f64,
+    /// Contact radius of `--basis load`, metres (a fingertip).
+    #[arg(long, default_value_t = 0.01)]
+    pub contact_radius: f64,
+    /// A known field to score the fit against (RMS and peak error of u_n).
+    #[arg(long, value_name = "FIELD.csv")]
+    pub truth: Option<PathBuf>,
+    /// Seed of the pixel draws.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The fitted contact of `--basis load`.
+#[derive(Debug, serde::Serialize)]
+pub struct FittedLoad {
+    /// Material coordinates (s, t), metres.
+    pub at_m: [f64; 2],
+    /// Normal force, newtons (negative pushes against the sheet normal).
+    pub force_n: f64,
+    /// The contact radius it was fitted with, metres.
+    pub radius_m: f64,
+}
+
+/// The fitted field against a known one.
+#[derive(Debug, serde::Serialize)]
+pub struct TruthScore {
+    /// RMS of u_n − u_n* over the sheet, metres.
+    pub rms_u_n_m: f64,
+    /// The true peak |u_n|, metres, and where.
+    pub true_peak_m: f64,
+    /// Where the true peak is (s, t).
+    pub true_peak_at_m: [f64; 2],
+    /// The fitted peak |u_n|, metres.
+    pub fitted_peak_m: f64,
+    /// Where the fitted peak is (s, t).
+    pub fitted_peak_at_m: [f64; 2],
+    /// |fitted peak − true peak| / true peak.
+    pub peak_relative_error: f64,
+    /// Distance between the peaks, metres.
+    pub peak_distance_m: f64,
+}
+
+/// What `fit-deformation` prints with `--json`.
+#[derive(Debug, serde::Serialize)]
+pub struct FitSummary {
+    /// The basis.
+    pub basis: BasisKind,
+    /// Fitted parameters.
+    pub parameters: usize,
+    /// Photometric loss (mean squared error per pixel, on white) at the start ...
+    pub loss_initial: f64,
+    /// ... and at the end, on the same fixed pixels.
+    pub loss_final: f64,
+    /// Mean PSNR of the fitted field's renders over the fit views, dB.
+    pub psnr_db_fit_views: f64,
+    /// ... and of the rest model (no deformation), for comparison.
+    pub psnr_db_fit_views_at_rest: f64,
+    /// Seconds the fit took (loading excluded).
+    pub seconds: f64,
+    /// Descent steps.
+    pub iterations: usize,
+    /// The field written.
+    pub out: PathBuf,
+    /// The fitted load (`--basis load`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub load: Option<FittedLoad>,
+    /// The score against `--truth`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth: Option<TruthScore>,
+}
+
+/// Runs the command.
+pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
+    let model = checkpoint::load(&a.model)?;
+    let scene_path = a.data.join("scene.toml");
+    if !scene_path.is_file() {
+        bail!("{}: not found; fit-deformation needs the sheet the model shows", scene_path.display());
+    }
+    let spec = SceneSpec::load(&scene_path)?;
+    let sheet = Sheet::from_scene(&spec, &builtin_materials()?, &scene_path.display().to_string())?;
+    let (_, rest) = RestSheet::from_scene_file(&scene_path)?;
+    let (rest, _) = model.fit_band(&rest);
+    let dataset = Dataset::load(&a.data, &a.split)
+        .with_context(|| format!("loading split {:?} of {}", a.split, a.data.display()))?;
+    let selection = match &a.views {
+        Some(list) => ViewSelection::parse(list)?,
+        None => ViewSelection::All,
+    };
+    let background = [1.0f32; 3];
+    let views = FitViews::new(&model, &dataset, &selection, background)?;
+    let basis: Box<dyn Basis> = match a.basis {
+        BasisArg::Grid => Box::new(GridBasis::new(&sheet, a.prior)),
+        BasisArg::Modes => Box::new(ModeBasis::new(&sheet, a.modes)?),
+        BasisArg::Load => {
+            let zero = DisplacementField::zeros(2, 2, sheet.size[0], sheet.size[1])?;
+            let at_rest = rest.deform(&zero, "the rest sheet")?;
+            let centre = views.change_centre(&at_rest, 0.02).ok_or_else(|| {
+                anyhow!("none of the views' changed pixels sees the sheet: nothing to place a load at")
+            })?;
+            Box::new(LoadBasis::new(&sheet, a.contact_radius, centre, 0.005)?)
+        }
+    };
+    let options = FitOptions {
+        iterations: a.iterations,
+        seconds: a.seconds,
+        batch: a.batch,
+        learning_rate: a.learning_rate,
+        seed: a.seed,
+        ..FitOptions::default()
+    };
+    let bar = if a.json {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(a.iterations as u64);
+        b.set_style(
+            ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b
+    };
+    let clock = MonotonicClock::new();
+    let outcome = fit_deformation(&clock, &model, &rest, &views, basis.as_ref(), &options, |p| {
+        bar.set_position(p.iteration as u64);
+        bar.set_message(format!("loss {:.6}", p.loss));
+    })?;
+    bar.finish_and_clear();
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    outcome.field.save(&a.out).with_context(|| format!("writing {}", a.out.display()))?;
+    let load = if a.basis == BasisArg::Load {
+        let p = &outcome.params;
+        let fitted = FittedLoad { at_m: [p[0], p[1]], force_n: p[2], radius_m: a.contact_radius };
+        let path = a.load_out.clone().unwrap_or_else(|| a.out.with_extension("load.toml"));
+        write_load(&path, &fitted)?;
+        Some(fitted)
+    } else {
+        None
+    };
+    let (psnr_fit, psnr_rest) = fit_view_psnr(&model, &rest, &views, &outcome.field)?;
+    let truth = match &a.truth {
+        Some(p) => Some(score_against(&outcome.field, &DisplacementField::load(p)?)?),
+        None => None,
+    };
+    let summary = FitSummary {
+        basis: basis.kind(),
+        parameters: outcome.params.len(),
+        loss_initial: outcome.loss_initial,
+        loss_final: outcome.loss_final,
+        psnr_db_fit_views: psnr_fit,
+        psnr_db_fit_views_at_rest: psnr_rest,
+        seconds: outcome.seconds,
+        iterations: outcome.iterations,
+        out: a.out.clone(),
+        load,
+        truth,
+    };
+    if a.json {
+        print_json(&summary)?;
+    } else {
+        eprintln!(
+            "fitted {} ({} parameters) to {} views in {:.1} s ({} steps): loss {:.3e} → {:.3e}, fit views {:.2} dB (at rest {:.2} dB); wrote {}",
+            basis.kind().name(),
+            summary.parameters,
+            views.cameras().len(),
+            summary.seconds,
+            summary.iterations,
+            summary.loss_initial,
+            summary.loss_final,
+            summary.psnr_db_fit_views,
+            summary.psnr_db_fit_views_at_rest,
+            a.out.display()
+        );
+        if let Some(l) = &summary.load {
+            eprintln!(
+                "  load: {:.4} N at ({:.3}, {:.3}) m, radius {:.3} m",
+                l.force_n, l.at_m[0], l.at_m[1], l.radius_m
+            );
+        }
+        if let Some(t) = &summary.truth {
+            eprintln!(
+                "  against the truth: u_n RMS {:.2} mm; peak {:.1} mm vs {:.1} mm ({:.1} %), {:.1} cm apart",
+                1e3 * t.rms_u_n_m,
+                1e3 * t.fitted_peak_m,
+                1e3 * t.true_peak_m,
+                100.0 * t.peak_relative_error,
+                100.0 * t.peak_distance_m
+            );
+        }
+    }
+    Ok(summary)
+}
+
+fn write_load(path: &Path, load: &FittedLoad) -> Result<()> {
+    let spec = LoadSpec {
+        point: vec![PointLoadSpec {
+            at_m: load.at_m,
+            force_n: [0.0, 0.0, load.force_n],
+            radius_m: Some(load.radius_m),
+        }],
+        ..LoadSpec::default()
+    };
+    std::fs::write(path, spec.to_toml_string()?).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Mean PSNR over the fit views of the model deformed by `field`, and at rest.
+fn fit_view_psnr(
+    model: &selvedge_core::model::NerfModel,
+    rest: &RestSheet,
+    views: &FitViews,
+    field: &DisplacementField,
+) -> Result<(f64, f64)> {
+    let map = rest.deform(field, "the fitted field")?;
+    let sampler = model.deformed_sampler(&map);
+    let opts = RenderOptions::default();
+    let bg = views.background();
+    let (mut fit, mut at_rest) = (0.0, 0.0);
+    for (v, cam) in views.cameras().iter().enumerate() {
+        let observed = views.observed(v);
+        let over = |rgba: &[f32]| -> Vec<f32> {
+            rgba.chunks_exact(4).flat_map(|p| (0..3).map(move |c| p[c] * p[3] + bg[c] * (1.0 - p[3]))).collect()
+        };
+        let deformed = model.render_deformed(cam, &sampler, &opts).view;
+        fit += psnr(&over(&deformed.rgba), &observed)?;
+        at_rest += psnr(&over(&model.render_view(cam, &opts).rgba), &observed)?;
+    }
+    let n = views.cameras().len().max(1) as f64;
+    Ok((fit / n, at_rest / n))
+}
+
+/// u_n of `fitted` against `truth`, both sampled on the finer of their grids.
+fn score_against(fitted: &DisplacementField, truth: &DisplacementField) -> Result<TruthScore> {
+    let (w, h) = (truth.width(), truth.height());
+    fitted.check_extent(w, h, "the fitted field")?;
+    let (nx, ny) = (fitted.nx().max(truth.nx()), fitted.ny().max(truth.ny()));
+    let grid = DisplacementField::zeros(nx, ny, w, h)?;
+    let (mut sq, mut n) = (0.0, 0usize);
+    let (mut tp, mut tp_at, mut fp, mut fp_at) = (0.0f64, [0.0; 2], 0.0f64, [0.0; 2]);
+    for j in 0..ny {
+        for i in 0..nx {
+            let (s, t) = (grid.node_s(i), grid.node_t(j));
+            let (a, b) = (fitted.sample(s, t)[2], truth.sample(s, t)[2]);
+            sq += (a - b) * (a - b);
+            n += 1;
+            if b.abs() > tp {
+                tp = b.abs();
+                tp_at = [s, t];
+            }
+            if a.abs() > fp {
+                fp = a.abs();
+                fp_at = [s, t];
+            }
+        }
+    }
+    Ok(TruthScore {
+        rms_u_n_m: (sq / n.max(1) as f64).sqrt(),
+        true_peak_m: tp,
+        true_peak_at_m: tp_at,
+        fitted_peak_m: fp,
+        fitted_peak_at_m: fp_at,
+        peak_relative_error: if tp > 0.0 { (fp - tp).abs() / tp } else { f64::NAN },
+        peak_distance_m: ((fp_at[0] - tp_at[0]).powi(2) + (fp_at[1] - tp_at[1]).powi(2)).sqrt(),
+    })
+}
