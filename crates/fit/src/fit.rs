@@ -133,3 +133,155 @@ pub fn fit_deformation(
     let field = basis.field(&params)?;
     Ok(FitOutcome { params, field, loss_initial, loss_final, trace, iterations: it, seconds: elapsed() })
 }
+
+/// How well the views determine a fit's parameters, from the curvature of the loss at the
+/// answer: H by differences of the analytic gradient on a fixed batch (each column one
+/// more gradient), scaled by the basis's step sizes D so that parameters of different
+/// units compare (H̃ = D H D).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Conditioning {
+    /// Eigenvalues of H̃, ascending.
+    pub eigenvalues: Vec<f64>,
+    /// Largest over smallest |eigenvalue| (∞ when one is ≤ 0: a direction the views do
+    /// not constrain, or a saddle).
+    pub condition: f64,
+    /// Standard error of each parameter under independent pixel noise of the final loss's
+    /// size, σ_k = √((L/3)(2/N) H⁻¹_kk) (optimistic: model error is correlated).
+    pub standard_errors: Vec<f64>,
+    /// Whether the views pin the answer down: H̃ positive definite with a condition below
+    /// 1e6.
+    pub determined: bool,
+}
+
+/// The [`Conditioning`] of `basis` at `params` over `pixels` drawn from `views`.
+pub fn conditioning(
+    model: &NerfModel,
+    rest: &RestSheet,
+    views: &FitViews,
+    basis: &dyn Basis,
+    params: &[f64],
+    pixels: usize,
+    seed: u64,
+) -> Result<Conditioning, FitError> {
+    let mut rng = Pcg64::seed_from_u64(seed ^ 0xc0d1);
+    let batch = views.batch(&mut rng, pixels);
+    let grad_at = |p: &[f64]| -> Result<(f64, Vec<f64>), FitError> {
+        let field = basis.field(p)?;
+        let map = rest.deform(&field, "the fitted field")?;
+        let sampler = model.deformed_sampler(&map);
+        let pg = model.photometric_gradient(&sampler, &batch);
+        let mut g = basis.pullback(p, &pg.gradient)?;
+        basis.prior(p, &mut g);
+        Ok((pg.loss, g))
+    };
+    let n = params.len();
+    let d = basis.step_sizes();
+    let (loss, _) = grad_at(params)?;
+    let mut h = vec![vec![0.0; n]; n];
+    for j in 0..n {
+        // A tenth of a step either way: the loss's curvature over the scale the descent
+        // moves on, not the kinks of single samples.
+        let e = 0.1 * d[j];
+        let (mut up, mut dn) = (params.to_vec(), params.to_vec());
+        up[j] += e;
+        dn[j] -= e;
+        let (gu, gd) = (grad_at(&up)?.1, grad_at(&dn)?.1);
+        for i in 0..n {
+            h[i][j] = (gu[i] - gd[i]) / (2.0 * e);
+        }
+    }
+    // Symmetrise, scale, and take the eigenvalues (Jacobi: n is small).
+    let mut ht = vec![vec![0.0; n]; n];
+    for i in 0..n {
+        for j in 0..n {
+            ht[i][j] = 0.5 * (h[i][j] + h[j][i]) * d[i] * d[j];
+        }
+    }
+    let (eigenvalues, vectors) = symmetric_eigen(&ht);
+    let (lo, hi) = eigenvalues.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(*v), hi.max(v.abs())));
+    let condition = if lo > 0.0 { hi / lo } else { f64::INFINITY };
+    // H⁻¹_kk = D_k² Σ_m V_km² / λ_m.
+    let noise = (loss / 3.0) * 2.0 / batch.len().max(1) as f64;
+    let standard_errors = (0..n)
+        .map(|k| {
+            let inv: f64 = (0..n).map(|m| vectors[k][m].powi(2) / eigenvalues[m]).sum::<f64>() * d[k] * d[k];
+            if inv > 0.0 && inv.is_finite() {
+                (noise * inv).sqrt()
+            } else {
+                f64::INFINITY
+            }
+        })
+        .collect();
+    Ok(Conditioning { eigenvalues, condition, standard_errors, determined: lo > 0.0 && condition < 1e6 })
+}
+
+/// Eigenvalues (ascending) and eigenvectors (columns: `v[k][m]` is component k of vector
+/// m) of a small symmetric matrix by cyclic Jacobi rotations.
+fn symmetric_eigen(a: &[Vec<f64>]) -> (Vec<f64>, Vec<Vec<f64>>) {
+    let n = a.len();
+    let mut a = a.to_vec();
+    let mut v = vec![vec![0.0; n]; n];
+    for (i, row) in v.iter_mut().enumerate() {
+        row[i] = 1.0;
+    }
+    for _ in 0..64 {
+        let off: f64 = (0..n)
+            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i][j].powi(2))
+            .sum();
+        let diag: f64 = (0..n).map(|i| a[i][i].powi(2)).sum();
+        if off <= 1e-30 * diag.max(f64::MIN_POSITIVE) {
+            break;
+        }
+        for p in 0..n {
+            for q in p + 1..n {
+                if a[p][q] == 0.0 {
+                    continue;
+                }
+                let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for k in 0..n {
+                    let (akp, akq) = (a[k][p], a[k][q]);
+                    a[k][p] = c * akp - s * akq;
+                    a[k][q] = s * akp + c * akq;
+                }
+                for k in 0..n {
+                    let (apk, aqk) = (a[p][k], a[q][k]);
+                    a[p][k] = c * apk - s * aqk;
+                    a[q][k] = s * apk + c * aqk;
+                }
+                for row in v.iter_mut() {
+                    let (vkp, vkq) = (row[p], row[q]);
+                    row[p] = c * vkp - s * vkq;
+                    row[q] = s * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|x, y| a[*x][*x].total_cmp(&a[*y][*y]));
+    let values = order.iter().map(|&m| a[m][m]).collect();
+    let vectors = (0..n).map(|k| order.iter().map(|&m| v[k][m]).collect()).collect();
+    (values, vectors)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::symmetric_eigen;
+
+    #[test]
+    fn jacobi_eigenpairs_reconstruct_the_matrix() {
+        let a = vec![vec![4.0, 1.0, -2.0], vec![1.0, 3.0, 0.5], vec![-2.0, 0.5, 1.0]];
+        let (w, v) = symmetric_eigen(&a);
+        assert!(w.windows(2).all(|p| p[0] <= p[1]));
+        for i in 0..3 {
+            for j in 0..3 {
+                let r: f64 = (0..3).map(|m| v[i][m] * w[m] * v[j][m]).sum();
+                assert!((r - a[i][j]).abs() < 1e-10, "({i}, {j}): {r} vs {}", a[i][j]);
+            }
+        }
+    }
+}

@@ -21,7 +21,7 @@ pub mod fit;
 pub mod views;
 
 pub use basis::{Basis, BasisKind, GridBasis, LoadBasis, ModeBasis};
-pub use fit::{fit_deformation, FitOptions, FitOutcome, FitProgress};
+pub use fit::{conditioning, fit_deformation, Conditioning, FitOptions, FitOutcome, FitProgress};
 pub use views::{FitViews, ViewSelection};
 
 /// What can go wrong fitting a deformation.

@@ -12,7 +12,8 @@ use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::psnr;
 use selvedge_core::render::RenderOptions;
 use selvedge_fit::{
-    fit_deformation, Basis, BasisKind, FitOptions, FitViews, GridBasis, LoadBasis, ModeBasis, ViewSelection,
+    conditioning, fit_deformation, Basis, BasisKind, Conditioning, FitOptions, FitViews, GridBasis, LoadBasis,
+    ModeBasis, ViewSelection,
 };
 use selvedge_physics::{builtin_materials, Sheet};
 use selvedge_types::load::{LoadSpec, PointLoadSpec};
@@ -119,6 +120,20 @@ pub struct TruthScore {
     pub peak_distance_m: f64,
 }
 
+/// The views of the split the fit did not see.
+#[derive(Debug, serde::Serialize)]
+pub struct HeldOut {
+    /// How many.
+    pub views: usize,
+    /// Mean PSNR rendered with the fitted field, dB.
+    pub psnr_db_fitted: f64,
+    /// ... with the true field (`--truth`), dB.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub psnr_db_true_field: Option<f64>,
+    /// ... at rest, dB.
+    pub psnr_db_at_rest: f64,
+}
+
 /// What `fit-deformation` prints with `--json`.
 #[derive(Debug, serde::Serialize)]
 pub struct FitSummary {
@@ -143,6 +158,12 @@ pub struct FitSummary {
     /// The fitted load (`--basis load`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub load: Option<FittedLoad>,
+    /// The split's other views, rendered with the fitted field (and the true one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub held_out: Option<HeldOut>,
+    /// How well the views determine the answer (bases of at most 64 parameters).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub conditioning: Option<Conditioning>,
     /// The score against `--truth`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub truth: Option<TruthScore>,
@@ -216,10 +237,36 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
     } else {
         None
     };
-    let (psnr_fit, psnr_rest) = fit_view_psnr(&model, &rest, &views, &outcome.field)?;
-    let truth = match &a.truth {
-        Some(p) => Some(score_against(&outcome.field, &DisplacementField::load(p)?)?),
+    let fit_views: Scored = views.cameras().iter().enumerate().map(|(v, c)| (*c, views.observed(v))).collect();
+    let psnr_fit = mean_psnr(&model, &rest, Some(&outcome.field), &fit_views, background)?;
+    let psnr_rest = mean_psnr(&model, &rest, None, &fit_views, background)?;
+    let chosen = selection.indices(dataset.frames.len())?;
+    let held_out: Scored = (0..dataset.frames.len())
+        .filter(|i| !chosen.contains(i))
+        .map(|i| (dataset.frames[i].camera, dataset.frames[i].image.composite(background)))
+        .collect();
+    let true_field = a.truth.as_ref().map(DisplacementField::load).transpose()?;
+    let held_out_score = if held_out.is_empty() {
+        None
+    } else {
+        Some(HeldOut {
+            views: held_out.len(),
+            psnr_db_fitted: mean_psnr(&model, &rest, Some(&outcome.field), &held_out, background)?,
+            psnr_db_true_field: match &true_field {
+                Some(t) => Some(mean_psnr(&model, &rest, Some(t), &held_out, background)?),
+                None => None,
+            },
+            psnr_db_at_rest: mean_psnr(&model, &rest, None, &held_out, background)?,
+        })
+    };
+    let truth = match &true_field {
+        Some(t) => Some(score_against(&outcome.field, t)?),
         None => None,
+    };
+    let conditioning = if outcome.params.len() <= 64 {
+        Some(conditioning(&model, &rest, &views, basis.as_ref(), &outcome.params, 8192, a.seed)?)
+    } else {
+        None
     };
     let summary = FitSummary {
         basis: basis.kind(),
@@ -232,6 +279,8 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
         iterations: outcome.iterations,
         out: a.out.clone(),
         load,
+        held_out: held_out_score,
+        conditioning,
         truth,
     };
     if a.json {
@@ -254,6 +303,21 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
             eprintln!(
                 "  load: {:.4} N at ({:.3}, {:.3}) m, radius {:.3} m",
                 l.force_n, l.at_m[0], l.at_m[1], l.radius_m
+            );
+        }
+        if let Some(h) = &summary.held_out {
+            let truth = h.psnr_db_true_field.map(|p| format!(", true field {p:.2} dB")).unwrap_or_default();
+            eprintln!(
+                "  {} held-out views: fitted {:.2} dB{truth}, at rest {:.2} dB",
+                h.views, h.psnr_db_fitted, h.psnr_db_at_rest
+            );
+        }
+        if let Some(c) = &summary.conditioning {
+            eprintln!(
+                "  conditioning {:.3e} ({}); standard errors {:?}",
+                c.condition,
+                if c.determined { "the views determine the answer" } else { "the views do NOT determine the answer" },
+                c.standard_errors.iter().map(|e| format!("{e:.3e}")).collect::<Vec<_>>()
             );
         }
         if let Some(t) = &summary.truth {
@@ -282,55 +346,79 @@ fn write_load(path: &Path, load: &FittedLoad) -> Result<()> {
     std::fs::write(path, spec.to_toml_string()?).with_context(|| format!("writing {}", path.display()))
 }
 
-/// Mean PSNR over the fit views of the model deformed by `field`, and at rest.
-fn fit_view_psnr(
+/// Views to score a field on: cameras and their observed images composited on `bg`.
+type Scored = Vec<(selvedge_types::camera::Camera, Vec<f32>)>;
+
+/// Mean PSNR of the model deformed by `field` (at rest for `None`) over `views`.
+fn mean_psnr(
     model: &selvedge_core::model::NerfModel,
     rest: &RestSheet,
-    views: &FitViews,
-    field: &DisplacementField,
-) -> Result<(f64, f64)> {
-    let map = rest.deform(field, "the fitted field")?;
-    let sampler = model.deformed_sampler(&map);
+    field: Option<&DisplacementField>,
+    views: &Scored,
+    bg: [f32; 3],
+) -> Result<f64> {
     let opts = RenderOptions::default();
-    let bg = views.background();
-    let (mut fit, mut at_rest) = (0.0, 0.0);
-    for (v, cam) in views.cameras().iter().enumerate() {
-        let observed = views.observed(v);
-        let over = |rgba: &[f32]| -> Vec<f32> {
-            rgba.chunks_exact(4).flat_map(|p| (0..3).map(move |c| p[c] * p[3] + bg[c] * (1.0 - p[3]))).collect()
-        };
-        let deformed = model.render_deformed(cam, &sampler, &opts).view;
-        fit += psnr(&over(&deformed.rgba), &observed)?;
-        at_rest += psnr(&over(&model.render_view(cam, &opts).rgba), &observed)?;
+    let over = |rgba: &[f32]| -> Vec<f32> {
+        rgba.chunks_exact(4).flat_map(|p| (0..3).map(move |c| p[c] * p[3] + bg[c] * (1.0 - p[3]))).collect()
+    };
+    let mut total = 0.0;
+    match field {
+        Some(f) => {
+            let map = rest.deform(f, "the field")?;
+            let sampler = model.deformed_sampler(&map);
+            for (cam, observed) in views {
+                total += psnr(&over(&model.render_deformed(cam, &sampler, &opts).view.rgba), observed)?;
+            }
+        }
+        None => {
+            for (cam, observed) in views {
+                total += psnr(&over(&model.render_view(cam, &opts).rgba), observed)?;
+            }
+        }
     }
-    let n = views.cameras().len().max(1) as f64;
-    Ok((fit / n, at_rest / n))
+    Ok(total / views.len().max(1) as f64)
 }
 
-/// u_n of `fitted` against `truth`, both sampled on the finer of their grids.
+/// The largest |u_n| of `f` and where: the best node, its position refined by the vertex
+/// of the parabola through it and its neighbours along s and along t (a bilinear field
+/// peaks at a node; the surface it samples peaks between them).
+fn peak_of(f: &DisplacementField) -> (f64, [f64; 2]) {
+    let (nx, ny) = (f.nx(), f.ny());
+    let un = f.u_n();
+    let (best, value) =
+        un.iter().enumerate().fold((0, 0.0f64), |b, (k, v)| if v.abs() > b.1 { (k, v.abs()) } else { b });
+    let (i, j) = (best % nx, best / nx);
+    let vertex = |a: f64, b: f64, c: f64| {
+        let d = a - 2.0 * b + c;
+        if d.abs() > 1e-15 {
+            (0.5 * (a - c) / d).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        }
+    };
+    let at = |ii: usize, jj: usize| un[jj * nx + ii].abs();
+    let ds = if i > 0 && i + 1 < nx { vertex(at(i - 1, j), at(i, j), at(i + 1, j)) } else { 0.0 };
+    let dt = if j > 0 && j + 1 < ny { vertex(at(i, j - 1), at(i, j), at(i, j + 1)) } else { 0.0 };
+    let (hs, ht) = (f.width() / (nx - 1) as f64, f.height() / (ny - 1) as f64);
+    (value, [f.node_s(i) + ds * hs, f.node_t(j) + dt * ht])
+}
+
+/// u_n of `fitted` against `truth` (RMS on the finer of their grids, peaks refined).
 fn score_against(fitted: &DisplacementField, truth: &DisplacementField) -> Result<TruthScore> {
     let (w, h) = (truth.width(), truth.height());
     fitted.check_extent(w, h, "the fitted field")?;
     let (nx, ny) = (fitted.nx().max(truth.nx()), fitted.ny().max(truth.ny()));
     let grid = DisplacementField::zeros(nx, ny, w, h)?;
     let (mut sq, mut n) = (0.0, 0usize);
-    let (mut tp, mut tp_at, mut fp, mut fp_at) = (0.0f64, [0.0; 2], 0.0f64, [0.0; 2]);
     for j in 0..ny {
         for i in 0..nx {
             let (s, t) = (grid.node_s(i), grid.node_t(j));
             let (a, b) = (fitted.sample(s, t)[2], truth.sample(s, t)[2]);
             sq += (a - b) * (a - b);
             n += 1;
-            if b.abs() > tp {
-                tp = b.abs();
-                tp_at = [s, t];
-            }
-            if a.abs() > fp {
-                fp = a.abs();
-                fp_at = [s, t];
-            }
         }
     }
+    let ((tp, tp_at), (fp, fp_at)) = (peak_of(truth), peak_of(fitted));
     Ok(TruthScore {
         rms_u_n_m: (sq / n.max(1) as f64).sqrt(),
         true_peak_m: tp,
