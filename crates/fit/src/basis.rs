@@ -63,6 +63,12 @@ pub trait Basis: Send + Sync {
     /// The size of a sensible first step per parameter (Adam's step is this × the
     /// learning-rate factor): metres of peak displacement, or newtons.
     fn step_sizes(&self) -> Vec<f64>;
+    /// Why the fitted parameters say nothing even where the loss's curvature is fine (e.g.
+    /// a load whose force is within noise of zero leaves its position meaningless), from
+    /// the parameters and their standard errors; `None` when there is no such reason.
+    fn undetermined_reason(&self, _params: &[f64], _standard_errors: &[f64]) -> Option<String> {
+        None
+    }
     /// Keeps parameters admissible after a step (a load on the sheet, a force that
     /// pushes; nodes on held edges at zero).
     fn project(&self, _params: &mut [f64]) {}
@@ -352,6 +358,16 @@ impl Basis for LoadBasis {
 
     fn step_sizes(&self) -> Vec<f64> {
         vec![5e-3, 5e-3, 2e-3 / self.compliance]
+    }
+
+    fn undetermined_reason(&self, params: &[f64], standard_errors: &[f64]) -> Option<String> {
+        let (f, e) = (params[2].abs(), standard_errors[2]);
+        (f < 3.0 * e).then(|| {
+            format!(
+                "the fitted force {:.3e} N is within 3 standard errors ({e:.1e} N) of none: the views show no press",
+                params[2]
+            )
+        })
     }
 
     fn project(&self, params: &mut [f64]) {

@@ -57,7 +57,10 @@ pub struct FitOutcome {
     pub params: Vec<f64>,
     /// The field they make.
     pub field: DisplacementField,
-    /// Photometric loss on the fixed report sample at the start.
+    /// Photometric loss on the fixed report sample with the sheet at rest (no
+    /// deformation): what there is to explain.
+    pub loss_at_rest: f64,
+    /// ... at the start.
     pub loss_initial: f64,
     /// ... and at the end.
     pub loss_final: f64,
@@ -67,6 +70,18 @@ pub struct FitOutcome {
     pub iterations: usize,
     /// Wall-clock seconds.
     pub seconds: f64,
+}
+
+impl FitOutcome {
+    /// The fraction of the rest sheet's loss the fit removed, 1 − L_final / L_rest (≤ 0
+    /// when the fitted field explains the views no better than no deformation at all).
+    pub fn explained(&self) -> f64 {
+        if self.loss_at_rest > 0.0 {
+            1.0 - self.loss_final / self.loss_at_rest
+        } else {
+            0.0
+        }
+    }
 }
 
 /// Fits `basis`'s parameters so that `model`, deformed by the field they make over
@@ -90,6 +105,12 @@ pub fn fit_deformation(
         let map = rest.deform(&field, "the fitted field")?;
         let sampler = model.deformed_sampler(&map);
         Ok(model.photometric_gradient(&sampler, &report).loss)
+    };
+    let loss_at_rest = {
+        let zero = basis.field(&basis.initial())?;
+        let flat = DisplacementField::zeros(zero.nx(), zero.ny(), zero.width(), zero.height())?;
+        let map = rest.deform(&flat, "the rest sheet")?;
+        model.photometric_gradient(&model.deformed_sampler(&map), &report).loss
     };
     let mut params = basis.initial();
     basis.project(&mut params);
@@ -131,7 +152,7 @@ pub fn fit_deformation(
     }
     let loss_final = loss_of(&params)?;
     let field = basis.field(&params)?;
-    Ok(FitOutcome { params, field, loss_initial, loss_final, trace, iterations: it, seconds: elapsed() })
+    Ok(FitOutcome { params, field, loss_at_rest, loss_initial, loss_final, trace, iterations: it, seconds: elapsed() })
 }
 
 /// How well the views determine a fit's parameters, from the curvature of the loss at the
@@ -149,20 +170,26 @@ pub struct Conditioning {
     /// size, σ_k = √((L/3)(2/N) H⁻¹_kk) (optimistic: model error is correlated).
     pub standard_errors: Vec<f64>,
     /// Whether the views pin the answer down: H̃ positive definite with a condition below
-    /// 1e6.
+    /// 1e6, and no reason from the basis against it.
     pub determined: bool,
+    /// Why not, when not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
 }
 
-/// The [`Conditioning`] of `basis` at `params` over `pixels` drawn from `views`.
+/// The [`Conditioning`] of `basis` at the fit's answer over `pixels` drawn from `views`.
+/// A fit that removed less than a tenth of the rest sheet's loss is undetermined whatever
+/// the curvature: the views show nothing it could place.
 pub fn conditioning(
     model: &NerfModel,
     rest: &RestSheet,
     views: &FitViews,
     basis: &dyn Basis,
-    params: &[f64],
+    fit: &FitOutcome,
     pixels: usize,
     seed: u64,
 ) -> Result<Conditioning, FitError> {
+    let params = &fit.params[..];
     let mut rng = Pcg64::seed_from_u64(seed ^ 0xc0d1);
     let batch = views.batch(&mut rng, pixels);
     let grad_at = |p: &[f64]| -> Result<(f64, Vec<f64>), FitError> {
@@ -202,7 +229,7 @@ pub fn conditioning(
     let condition = if lo > 0.0 { hi / lo } else { f64::INFINITY };
     // H⁻¹_kk = D_k² Σ_m V_km² / λ_m.
     let noise = (loss / 3.0) * 2.0 / batch.len().max(1) as f64;
-    let standard_errors = (0..n)
+    let standard_errors: Vec<f64> = (0..n)
         .map(|k| {
             let inv: f64 = (0..n).map(|m| vectors[k][m].powi(2) / eigenvalues[m]).sum::<f64>() * d[k] * d[k];
             if inv > 0.0 && inv.is_finite() {
@@ -212,7 +239,21 @@ pub fn conditioning(
             }
         })
         .collect();
-    Ok(Conditioning { eigenvalues, condition, standard_errors, determined: lo > 0.0 && condition < 1e6 })
+    let explained = fit.explained();
+    let reason = if explained < 0.1 {
+        Some(format!(
+            "the fit removed {:.0} % of the loss the rest sheet leaves (at least 10 % needed): the views show nothing \
+             this basis can place",
+            100.0 * explained
+        ))
+    } else if !(lo > 0.0) {
+        Some(format!("the loss is flat or saddle-shaped along a direction (smallest curvature {lo:.2e})"))
+    } else if condition >= 1e6 {
+        Some(format!("the loss's curvature is ill-conditioned ({condition:.2e}): some combination is not seen"))
+    } else {
+        basis.undetermined_reason(params, &standard_errors)
+    };
+    Ok(Conditioning { eigenvalues, condition, standard_errors, determined: reason.is_none(), reason })
 }
 
 /// Eigenvalues (ascending) and eigenvectors (columns: `v[k][m]` is component k of vector

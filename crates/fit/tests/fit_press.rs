@@ -7,7 +7,7 @@ use selvedge_core::deform::RestSheet;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::RenderOptions;
 use selvedge_core::rgba::RgbaImage;
-use selvedge_fit::{fit_deformation, Basis, FitOptions, FitViews, GridBasis, LoadBasis, ModeBasis};
+use selvedge_fit::{conditioning, fit_deformation, Basis, FitOptions, FitViews, GridBasis, LoadBasis, ModeBasis};
 use selvedge_physics::{Material, Prestress, Sheet};
 use selvedge_types::camera::Camera;
 use selvedge_types::materials::MaterialValues;
@@ -132,4 +132,71 @@ fn a_press_is_recovered_from_views_by_the_load_grid_and_mode_bases() {
 
 fn zero_like(f: &DisplacementField) -> DisplacementField {
     DisplacementField::zeros(f.nx(), f.ny(), f.width(), f.height()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Views of the sheet only edge-on (cameras a centimetre above its plane, looking across
+/// it): grazing views still see a dent (the weave compresses where the sheet turns
+/// towards the eye), and the fit finds it and says so.
+#[test]
+fn a_press_seen_edge_on_is_still_found() {
+    let model = slab_model();
+    let rest = RestSheet::new(&slab_sheet(), None).unwrap_or_else(|e| panic!("{e}"));
+    let sheet = physics_sheet();
+    let cams: Vec<Camera> = (0..4)
+        .map(|k| {
+            let a = k as f32 * std::f32::consts::FRAC_PI_2 + 0.3;
+            let eye = Vec3::new(1.6 * a.cos(), 1.6 * a.sin(), SLAB_Z + 0.01);
+            Camera::look_at(eye, Vec3::new(0.0, 0.0, SLAB_Z), Vec3::Z, 0.5, 48, 48)
+        })
+        .collect();
+    let probe = LoadBasis::new(&sheet, 0.01, [0.62, 0.5], 0.04).unwrap_or_else(|e| panic!("{e}"));
+    let truth_params = probe.initial();
+    let truth = probe.field(&truth_params).unwrap_or_else(|e| panic!("{e}"));
+    let (fit, c) = fit_load(&model, &rest, &sheet, &cams, &truth);
+    let dist = (fit.params[0] - 0.62).hypot(fit.params[1] - 0.5);
+    let force_err = (fit.params[2] / truth_params[2] - 1.0).abs();
+    eprintln!("edge-on: {:?} ({:.1} mm off, force {:.1} %), {c:?}", fit.params, 1e3 * dist, 100.0 * force_err);
+    assert!(c.determined, "{c:?}");
+    assert!(dist < 0.02 && force_err < 0.1, "edge-on: {dist} m, {force_err} in force");
+}
+
+/// Views of the sheet at rest: there is no press to find, and the fit says the views do
+/// not determine one instead of returning a confident load.
+#[test]
+fn views_without_a_press_give_no_confident_load() {
+    let model = slab_model();
+    let rest = RestSheet::new(&slab_sheet(), None).unwrap_or_else(|e| panic!("{e}"));
+    let sheet = physics_sheet();
+    let still = DisplacementField::zeros(2, 2, sheet.size[0], sheet.size[1]).unwrap_or_else(|e| panic!("{e}"));
+    let (fit, c) = fit_load(&model, &rest, &sheet, &cameras()[..4], &still);
+    eprintln!("no press: {:?}, loss at rest {:.3e}, final {:.3e}, {c:?}", fit.params, fit.loss_at_rest, fit.loss_final);
+    assert!(!c.determined && c.reason.is_some(), "a load is reported determined on views of the sheet at rest: {c:?}");
+}
+
+/// A short load fit to the model's views of its sheet deformed by `truth`, seeded where
+/// the views changed, and its conditioning.
+fn fit_load(
+    model: &NerfModel,
+    rest: &RestSheet,
+    sheet: &Sheet,
+    cams: &[Camera],
+    truth: &DisplacementField,
+) -> (selvedge_fit::FitOutcome, selvedge_fit::Conditioning) {
+    let images = observe(model, rest, truth, cams);
+    let views = FitViews::from_images(
+        model,
+        cams.iter().zip(&images).enumerate().map(|(k, (c, im))| (format!("v{k}"), *c, im)),
+        [1.0; 3],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let zero = DisplacementField::zeros(2, 2, sheet.size[0], sheet.size[1]).unwrap_or_else(|e| panic!("{e}"));
+    let at_rest = rest.deform(&zero, "rest").unwrap_or_else(|e| panic!("{e}"));
+    let centre = views.change_centre(&at_rest, 0.02).unwrap_or([0.6, 0.5]);
+    let basis = LoadBasis::new(sheet, 0.01, centre, 0.005).unwrap_or_else(|e| panic!("{e}"));
+    let clock = MonotonicClock::new();
+    let options =
+        FitOptions { iterations: 60, seconds: 600.0, batch: 1024, report_pixels: 4000, ..FitOptions::default() };
+    let fit = fit_deformation(&clock, model, rest, &views, &basis, &options, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    let c = conditioning(model, rest, &views, &basis, &fit, 2048, 0).unwrap_or_else(|e| panic!("{e}"));
+    (fit, c)
 }

@@ -141,7 +141,9 @@ pub struct FitSummary {
     pub basis: BasisKind,
     /// Fitted parameters.
     pub parameters: usize,
-    /// Photometric loss (mean squared error per pixel, on white) at the start ...
+    /// Photometric loss (mean squared error per pixel, on white) with the sheet at rest ...
+    pub loss_at_rest: f64,
+    /// ... at the start of the fit ...
     pub loss_initial: f64,
     /// ... and at the end, on the same fixed pixels.
     pub loss_final: f64,
@@ -264,13 +266,14 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
         None => None,
     };
     let conditioning = if outcome.params.len() <= 64 {
-        Some(conditioning(&model, &rest, &views, basis.as_ref(), &outcome.params, 8192, a.seed)?)
+        Some(conditioning(&model, &rest, &views, basis.as_ref(), &outcome, 8192, a.seed)?)
     } else {
         None
     };
     let summary = FitSummary {
         basis: basis.kind(),
         parameters: outcome.params.len(),
+        loss_at_rest: outcome.loss_at_rest,
         loss_initial: outcome.loss_initial,
         loss_final: outcome.loss_final,
         psnr_db_fit_views: psnr_fit,
@@ -313,10 +316,13 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
             );
         }
         if let Some(c) = &summary.conditioning {
+            let verdict = match &c.reason {
+                None => "the views determine the answer".to_string(),
+                Some(r) => format!("the views do NOT determine the answer: {r}"),
+            };
             eprintln!(
-                "  conditioning {:.3e} ({}); standard errors {:?}",
+                "  conditioning {:.3e} ({verdict}); standard errors {:?}",
                 c.condition,
-                if c.determined { "the views determine the answer" } else { "the views do NOT determine the answer" },
                 c.standard_errors.iter().map(|e| format!("{e:.3e}")).collect::<Vec<_>>()
             );
         }
