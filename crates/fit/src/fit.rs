@@ -246,7 +246,7 @@ pub fn conditioning(
              this basis can place",
             100.0 * explained
         ))
-    } else if !(lo > 0.0) {
+    } else if lo.is_nan() || lo <= 0.0 {
         Some(format!("the loss is flat or saddle-shaped along a direction (smallest curvature {lo:.2e})"))
     } else if condition >= 1e6 {
         Some(format!("the loss's curvature is ill-conditioned ({condition:.2e}): some combination is not seen"))
