@@ -454,6 +454,61 @@ fn baked_surface_scores_like_the_nerf(fx: &Pressed, r: &Renders) {
     assert!(e.contains("selvedge bake"), "{e}");
 }
 
+/// `fit-deformation` recovers the press from two of the pressed views and scores the
+/// third, which it did not see; a view index outside the split is refused by name.
+fn fit_recovers_the_press(fx: &Pressed) {
+    let out = fx.path("fitted.csv");
+    let stdout = selvedge(&[
+        "fit-deformation",
+        "--model",
+        s(&fx.model),
+        "--data",
+        s(&fx.scene),
+        "--split",
+        "deformed_test",
+        "--views",
+        "0,1",
+        "--basis",
+        "grid",
+        "--iterations",
+        "120",
+        "--batch",
+        "1024",
+        "--out",
+        s(&out),
+        "--truth",
+        s(&fx.field),
+        "--json",
+    ]);
+    let fit: serde_json::Value = serde_json::from_str(stdout.lines().last().expect("summary")).expect("JSON");
+    eprintln!("fit-deformation: {fit}");
+    let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    assert!(out.is_file());
+    // A 300-step model at 96² seen in two views, and a short budget: the plumbing, not
+    // the accuracy (crates/fit's tests and docs/benchmarks.md have that). The fit
+    // explains part of what the rest sheet leaves, the unseen view improves, and the
+    // 6 cm dent comes back deeper than 2 cm.
+    assert!(num(&fit["loss_final"]) < 0.8 * num(&fit["loss_at_rest"]), "{fit}");
+    let held = &fit["held_out"];
+    assert_eq!(held["views"].as_u64(), Some(1), "{fit}");
+    assert!(num(&held["psnr_db_fitted"]) > num(&held["psnr_db_at_rest"]) + 0.1, "{fit}");
+    assert!(num(&fit["truth"]["fitted_peak_m"]) > 0.02, "{fit}");
+    let e = failure(&[
+        "fit-deformation",
+        "--model",
+        s(&fx.model),
+        "--data",
+        s(&fx.scene),
+        "--split",
+        "deformed_test",
+        "--views",
+        "0,7",
+        "--out",
+        s(&out),
+    ]);
+    assert!(e.contains("view 7") && e.contains("3 frames"), "{e}");
+}
+
 #[test]
 fn pressed_tapestry_matches_its_ground_truth() {
     let fx = Pressed::make();
@@ -462,6 +517,7 @@ fn pressed_tapestry_matches_its_ground_truth() {
     window_frames(&fx, &renders);
     scores_against_ground_truth(&fx, &renders);
     baked_surface_scores_like_the_nerf(&fx, &renders);
+    fit_recovers_the_press(&fx);
     relit_views_follow_the_moved_light(&fx);
     errors_name_the_file(&fx);
 }
