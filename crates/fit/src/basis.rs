@@ -1,11 +1,12 @@
 //! What a fit varies, and how: parameters θ → a displacement field on the sheet
-//! (u_n only: a press or wind moves the fabric out of its plane; the in-plane part of
-//! such loads is below a millimetre and the views barely constrain it), and the pullback
+//! (u_n, unless a grid fits the in-plane part too: a press moves the fabric out of its
+//! plane, and the in-plane part of a touch is below a millimetre), and the pullback
 //! of the photometric gradient dL/d(node values) to dL/dθ.
 //!
 //! - [`GridBasis`]: u_n at every node of the sheet's own grid (the physics mesh's
 //!   nodes), zero on edges that hold it (pinned, clamped). Many unknowns, so a prior: the
-//!   sheet's bending energy, discretised by the 5-point Laplacian (`--basis grid`).
+//!   sheet's bending energy, discretised by the 5-point Laplacian (`--basis grid`; with
+//!   `--in-plane`, u_s and u_t too).
 //! - [`ModeBasis`]: the K lowest transverse modes of the sheet (mass-normalised), u_n =
 //!   Σ q_k φ_k: smooth and physically shaped by construction, but a fingertip's dent
 //!   needs many of them (`--basis modes`).
@@ -17,7 +18,7 @@
 use selvedge_core::deform::NodalGradient;
 use selvedge_physics::loads::PointLoad;
 use selvedge_physics::mesh::DOFS_PER_NODE;
-use selvedge_physics::sheet::{transverse_fix, EdgeFix};
+use selvedge_physics::sheet::{in_plane_fix, transverse_fix, EdgeFix};
 use selvedge_physics::{LoadCase, ModalBasis, Sheet, SheetMesh, SheetSolver, DEFAULT_MESH};
 use selvedge_types::scene::DisplacementField;
 
@@ -80,40 +81,59 @@ pub fn sheet_grid(sheet: &Sheet) -> [usize; 2] {
     SheetMesh::with_long_side(DEFAULT_MESH, sheet.size).nodes()
 }
 
-/// Nodal u_n on the sheet's grid with the bending prior λ Σ (h² Δ_h u)² / N.
+/// Nodal values on the sheet's grid with the bending prior λ Σ (h² Δ_h u)² / N per
+/// component: u_n only, or (`with_in_plane`) u_s, u_t and u_n (a wind's sway has a few
+/// millimetres in plane, which a fine weave shows).
 #[derive(Debug, Clone)]
 pub struct GridBasis {
     nx: usize,
     ny: usize,
     size: [f64; 2],
-    /// Whether each node is free (not on an edge that holds u_n).
-    free: Vec<bool>,
+    /// The components fitted (2 = u_n; 0, 1 the in-plane ones).
+    components: Vec<usize>,
+    /// Per component fitted, whether each node is free (not on an edge that holds it).
+    free: Vec<Vec<bool>>,
     /// Weight of the prior.
     pub prior_weight: f64,
 }
 
 impl GridBasis {
-    /// The sheet's grid, nodes on held edges fixed at zero.
+    /// The sheet's grid, u_n only, nodes on held edges fixed at zero.
     pub fn new(sheet: &Sheet, prior_weight: f64) -> Self {
+        Self::with_components(sheet, prior_weight, false)
+    }
+
+    /// As [`new`](Self::new), with u_s and u_t fitted too when `with_in_plane` (zero on
+    /// edges that hold in-plane motion).
+    pub fn with_components(sheet: &Sheet, prior_weight: f64, with_in_plane: bool) -> Self {
         let [nx, ny] = sheet_grid(sheet);
         let b = &sheet.boundary;
-        let held = |c| !matches!(transverse_fix(c), EdgeFix::None);
-        let mut free = vec![true; nx * ny];
-        for j in 0..ny {
-            for i in 0..nx {
-                let on = (i == 0 && held(b.s_min))
-                    || (i + 1 == nx && held(b.s_max))
-                    || (j == 0 && held(b.t_min))
-                    || (j + 1 == ny && held(b.t_max));
-                free[j * nx + i] = !on;
+        let mask = |fix: fn(selvedge_types::scene::EdgeCondition) -> EdgeFix| {
+            let held = |c| !matches!(fix(c), EdgeFix::None);
+            let mut free = vec![true; nx * ny];
+            for j in 0..ny {
+                for i in 0..nx {
+                    let on = (i == 0 && held(b.s_min))
+                        || (i + 1 == nx && held(b.s_max))
+                        || (j == 0 && held(b.t_min))
+                        || (j + 1 == ny && held(b.t_max));
+                    free[j * nx + i] = !on;
+                }
             }
-        }
-        GridBasis { nx, ny, size: sheet.size, free, prior_weight }
+            free
+        };
+        let components = if with_in_plane { vec![0, 1, 2] } else { vec![2] };
+        let free = components.iter().map(|&c| if c == 2 { mask(transverse_fix) } else { mask(in_plane_fix) }).collect();
+        GridBasis { nx, ny, size: sheet.size, components, free, prior_weight }
     }
 
     /// Nodes along s and t.
     pub fn nodes(&self) -> [usize; 2] {
         [self.nx, self.ny]
+    }
+
+    fn nodes_total(&self) -> usize {
+        self.nx * self.ny
     }
 }
 
@@ -123,24 +143,32 @@ impl Basis for GridBasis {
     }
 
     fn initial(&self) -> Vec<f64> {
-        vec![0.0; self.nx * self.ny]
+        vec![0.0; self.components.len() * self.nodes_total()]
     }
 
     fn field(&self, params: &[f64]) -> Result<DisplacementField, FitError> {
         let mut f = DisplacementField::zeros(self.nx, self.ny, self.size[0], self.size[1])?;
-        f.component_mut(2).copy_from_slice(params);
+        let n = self.nodes_total();
+        for (k, &c) in self.components.iter().enumerate() {
+            f.component_mut(c).copy_from_slice(&params[k * n..(k + 1) * n]);
+        }
         Ok(f)
     }
 
     fn pullback(&self, _params: &[f64], grad: &NodalGradient) -> Result<Vec<f64>, FitError> {
-        Ok(grad.components[2].iter().zip(&self.free).map(|(g, f)| if *f { *g } else { 0.0 }).collect())
+        let mut out = Vec::with_capacity(self.components.len() * self.nodes_total());
+        for (k, &c) in self.components.iter().enumerate() {
+            out.extend(grad.components[c].iter().zip(&self.free[k]).map(|(g, f)| if *f { *g } else { 0.0 }));
+        }
+        Ok(out)
     }
 
-    /// λ/N Σ_interior (h² Δ_h u)² with h² Δ_h u = u_E + u_W + u_N + u_S − 4 u_C on a
-    /// square-ish grid (each direction scaled to the mean spacing): a discrete bending
+    /// λ/N Σ_interior (h² Δ_h u)² per component, h² Δ_h u = u_E + u_W + u_N + u_S − 4 u_C
+    /// on a square-ish grid (each direction scaled to the mean spacing): a discrete bending
     /// energy in metres², zero for any plane, so it bends nothing the views demand.
     fn prior(&self, params: &[f64], grad: &mut [f64]) -> f64 {
         let (nx, ny) = (self.nx, self.ny);
+        let n = self.nodes_total();
         let hs = self.size[0] / (nx - 1) as f64;
         let ht = self.size[1] / (ny - 1) as f64;
         let h2 = hs * ht;
@@ -148,36 +176,45 @@ impl Basis for GridBasis {
         let interior = ((nx.saturating_sub(2)) * (ny.saturating_sub(2))).max(1) as f64;
         let w = self.prior_weight / interior;
         let mut e = 0.0;
-        for j in 1..ny.saturating_sub(1) {
-            for i in 1..nx.saturating_sub(1) {
-                let c = j * nx + i;
-                let l = ks * (params[c - 1] + params[c + 1] - 2.0 * params[c])
-                    + kt * (params[c - nx] + params[c + nx] - 2.0 * params[c]);
-                e += w * l * l;
-                let d = 2.0 * w * l;
-                grad[c - 1] += d * ks;
-                grad[c + 1] += d * ks;
-                grad[c - nx] += d * kt;
-                grad[c + nx] += d * kt;
-                grad[c] -= d * 2.0 * (ks + kt);
+        for k in 0..self.components.len() {
+            let (u, g) = (&params[k * n..(k + 1) * n], &mut grad[k * n..(k + 1) * n]);
+            for j in 1..ny.saturating_sub(1) {
+                for i in 1..nx.saturating_sub(1) {
+                    let c = j * nx + i;
+                    let l = ks * (u[c - 1] + u[c + 1] - 2.0 * u[c]) + kt * (u[c - nx] + u[c + nx] - 2.0 * u[c]);
+                    e += w * l * l;
+                    let d = 2.0 * w * l;
+                    g[c - 1] += d * ks;
+                    g[c + 1] += d * ks;
+                    g[c - nx] += d * kt;
+                    g[c + nx] += d * kt;
+                    g[c] -= d * 2.0 * (ks + kt);
+                }
             }
-        }
-        for (g, f) in grad.iter_mut().zip(&self.free) {
-            if !f {
-                *g = 0.0;
+            for (gv, f) in g.iter_mut().zip(&self.free[k]) {
+                if !f {
+                    *gv = 0.0;
+                }
             }
         }
         e
     }
 
     fn step_sizes(&self) -> Vec<f64> {
-        vec![1e-3; self.nx * self.ny]
+        // A millimetre of u_n per step; in plane a tenth of that (millimetres at most).
+        self.components
+            .iter()
+            .flat_map(|&c| std::iter::repeat_n(if c == 2 { 1e-3 } else { 1e-4 }, self.nodes_total()))
+            .collect()
     }
 
     fn project(&self, params: &mut [f64]) {
-        for (p, f) in params.iter_mut().zip(&self.free) {
-            if !f {
-                *p = 0.0;
+        let n = self.nodes_total();
+        for k in 0..self.components.len() {
+            for (p, f) in params[k * n..(k + 1) * n].iter_mut().zip(&self.free[k]) {
+                if !f {
+                    *p = 0.0;
+                }
             }
         }
     }
@@ -270,6 +307,11 @@ impl Basis for ModeBasis {
     }
 }
 
+/// Elements along the longer side of a load fit's mesh: uniform (the load moves, so no
+/// grading around it), the default size. Twice as fine changed nothing measurable (a
+/// press 8 cm from the pinned edge: force −26 % at 48 and at 96; docs/benchmarks.md).
+pub const LOAD_MESH: usize = DEFAULT_MESH;
+
 /// One fingertip contact through the static solver: θ = (s, t, f_n).
 #[derive(Debug)]
 pub struct LoadBasis {
@@ -283,10 +325,11 @@ pub struct LoadBasis {
 }
 
 impl LoadBasis {
-    /// A contact of `radius` on `sheet`, solved on a uniform mesh of the default size,
-    /// starting at `at` with the force that presses it `start_depth_m` deep.
+    /// A contact of `radius` on `sheet`, solved on a uniform mesh of [`LOAD_MESH`]
+    /// elements along the longer side, starting at `at` with the force that presses it
+    /// `start_depth_m` deep.
     pub fn new(sheet: &Sheet, radius: f64, at: [f64; 2], start_depth_m: f64) -> Result<Self, FitError> {
-        let solver = SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(DEFAULT_MESH, sheet.size))?;
+        let solver = SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(LOAD_MESH, sheet.size))?;
         let [nx, ny] = sheet_grid(sheet);
         let at = [at[0].clamp(0.0, sheet.size[0]), at[1].clamp(0.0, sheet.size[1])];
         let unit = solver.solve(&LoadCase {
@@ -374,5 +417,74 @@ impl Basis for LoadBasis {
         let [w, h] = self.solver.sheet().size;
         params[0] = params[0].clamp(0.0, w);
         params[1] = params[1].clamp(0.0, h);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use selvedge_physics::{Material, Prestress};
+    use selvedge_types::materials::MaterialValues;
+    use selvedge_types::scene::{BoundarySpec, EdgeCondition};
+
+    fn sheet() -> Sheet {
+        let material = Material::new(MaterialValues {
+            young_modulus_pa: 5e6,
+            poisson_ratio: 0.3,
+            areal_density_kg_m2: 0.2,
+            thickness_m: 5e-4,
+            bending_rigidity_n_m: None,
+            damping_ratio: 0.02,
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+        let boundary = BoundarySpec { t_max: EdgeCondition::Pinned, ..Default::default() };
+        Sheet { size: [1.0, 1.4], boundary, material, prestress: Prestress::uniform([5.0, 5.0]) }
+    }
+
+    /// The pullback is the adjoint of the field map (⟨pullback(g), δθ⟩ = ⟨g, field(δθ)⟩
+    /// for a linear basis), held nodes stay at zero, and the prior's gradient matches
+    /// central differences — with and without the in-plane components.
+    #[test]
+    fn grid_pullback_is_the_adjoint_and_the_prior_gradient_is_exact() {
+        for in_plane in [false, true] {
+            let b = GridBasis::with_components(&sheet(), 1e-2, in_plane);
+            let n = b.initial().len();
+            assert_eq!(n, if in_plane { 3 } else { 1 } * b.nodes()[0] * b.nodes()[1]);
+            let theta: Vec<f64> = (0..n).map(|k| 1e-3 * ((k * 7919 % 101) as f64 / 50.0 - 1.0)).collect();
+            let mut projected = theta.clone();
+            b.project(&mut projected);
+            let field = b.field(&projected).unwrap_or_else(|e| panic!("{e}"));
+            let [nx, ny] = b.nodes();
+            // The pinned top row holds every fitted component at zero.
+            for c in if in_plane { vec![0, 1, 2] } else { vec![2] } {
+                assert!((0..nx).all(|i| field.component(c)[(ny - 1) * nx + i] == 0.0), "component {c}");
+            }
+            let mut g = NodalGradient::zeros_like(&field);
+            for (c, comp) in g.components.iter_mut().enumerate() {
+                for (k, v) in comp.iter_mut().enumerate() {
+                    *v = ((k * 31 + c * 17) % 13) as f64 - 6.0;
+                }
+            }
+            let pulled = b.pullback(&projected, &g).unwrap_or_else(|e| panic!("{e}"));
+            let lhs: f64 = pulled.iter().zip(&projected).map(|(a, b)| a * b).sum();
+            let rhs: f64 =
+                (0..3).map(|c| g.components[c].iter().zip(field.component(c)).map(|(a, b)| a * b).sum::<f64>()).sum();
+            assert!((lhs - rhs).abs() < 1e-12 * (1.0 + rhs.abs()), "in-plane {in_plane}: {lhs} vs {rhs}");
+            let mut grad = vec![0.0; n];
+            b.prior(&projected, &mut grad);
+            for k in (0..n).step_by(n / 23 + 1).filter(|&k| grad[k] != 0.0) {
+                let h = 1e-6;
+                let (mut up, mut dn) = (projected.clone(), projected.clone());
+                up[k] += h;
+                dn[k] -= h;
+                let (mut s1, mut s2) = (vec![0.0; n], vec![0.0; n]);
+                let fd = (b.prior(&up, &mut s1) - b.prior(&dn, &mut s2)) / (2.0 * h);
+                assert!(
+                    (fd - grad[k]).abs() < 1e-6 * (1.0 + fd.abs()),
+                    "in-plane {in_plane}, θ[{k}]: {fd} vs {}",
+                    grad[k]
+                );
+            }
+        }
     }
 }

@@ -73,6 +73,10 @@ pub struct FitDeformationArgs {
     /// Modes of `--basis modes`.
     #[arg(long, default_value_t = 48)]
     pub modes: usize,
+    /// With `--basis grid`: fit the in-plane components u_s, u_t too (a wind's sway),
+    /// not only u_n.
+    #[arg(long)]
+    pub in_plane: bool,
     /// Weight of the grid basis's bending prior.
     #[arg(long, default_value_t = 1e-4)]
     pub prior: f64,
@@ -191,7 +195,7 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
     let background = [1.0f32; 3];
     let views = FitViews::new(&model, &dataset, &selection, background)?;
     let basis: Box<dyn Basis> = match a.basis {
-        BasisArg::Grid => Box::new(GridBasis::new(&sheet, a.prior)),
+        BasisArg::Grid => Box::new(GridBasis::with_components(&sheet, a.prior, a.in_plane)),
         BasisArg::Modes => Box::new(ModeBasis::new(&sheet, a.modes)?),
         BasisArg::Load => {
             let zero = DisplacementField::zeros(2, 2, sheet.size[0], sheet.size[1])?;
@@ -270,6 +274,9 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
     } else {
         None
     };
+    if a.in_plane && a.basis != BasisArg::Grid {
+        eprintln!("warning: --in-plane applies to --basis grid only; the {} basis fits u_n", basis.kind().name());
+    }
     let summary = FitSummary {
         basis: basis.kind(),
         parameters: outcome.params.len(),
