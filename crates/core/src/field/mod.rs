@@ -242,24 +242,36 @@ impl NerfField {
     /// Backward pass after [`forward`](Self::forward) on the same batch: `d_sigma` and
     /// `d_rgb` are dL/dσ and dL/d(rgb) per sample; parameter gradients are added to `g`.
     pub fn backward(&self, b: &mut FieldBatch, d_sigma: &[f32], d_rgb: &[f32], g: &mut FieldGrads) {
+        self.mlps_backward(b, d_sigma, d_rgb, &mut g.colour, &mut g.density);
+        self.grid.backward_batch(&b.positions, &b.d_enc, &mut g.grid, &mut g.touched);
+    }
+
+    /// Both MLPs backward after [`forward`](Self::forward): the colour network through its
+    /// sigmoid, then the density network's outputs (log-density: exp activation,
+    /// straight-through at the clamp; and the geometry features that fed the colour
+    /// network). Weight gradients are added to `colour_grad` and `density_grad`; dL/d(SH
+    /// of the direction) is left in `b.d_colour_in` and dL/d(encoding) in `b.d_enc`.
+    fn mlps_backward(
+        &self,
+        b: &mut FieldBatch,
+        d_sigma: &[f32],
+        d_rgb: &[f32],
+        colour_grad: &mut [f32],
+        density_grad: &mut [f32],
+    ) {
         let n = b.len();
-        // Colour MLP: through the sigmoid, then the layers.
         b.d_colour_out.clear();
         b.d_colour_out.extend(d_rgb[..n * 3].iter().zip(&b.rgb).map(|(d, c)| d * c * (1.0 - c)));
         b.d_colour_in.resize(n * COLOUR_IN, 0.0);
-        self.colour.backward(&b.colour_in, n, &mut b.col, &b.d_colour_out, &mut g.colour, Some(&mut b.d_colour_in));
-        // Density MLP output: log-density (exp activation, straight-through at the clamp)
-        // and the geometry features that fed the colour network.
+        self.colour.backward(&b.colour_in, n, &mut b.col, &b.d_colour_out, colour_grad, Some(&mut b.d_colour_in));
         b.d_dens_out.resize(n * DENSITY_OUT, 0.0);
         for s in 0..n {
             let row = &mut b.d_dens_out[s * DENSITY_OUT..(s + 1) * DENSITY_OUT];
             row[0] = d_sigma[s] * b.sigma[s];
             row[1..].copy_from_slice(&b.d_colour_in[s * COLOUR_IN + SH_COEFFS..(s + 1) * COLOUR_IN]);
         }
-        let d = self.grid.output_dim();
-        b.d_enc.resize(n * d, 0.0);
-        self.density.backward(&b.enc, n, &mut b.dens, &b.d_dens_out, &mut g.density, Some(&mut b.d_enc));
-        self.grid.backward_batch(&b.positions, &b.d_enc, &mut g.grid, &mut g.touched);
+        b.d_enc.resize(n * self.grid.output_dim(), 0.0);
+        self.density.backward(&b.enc, n, &mut b.dens, &b.d_dens_out, density_grad, Some(&mut b.d_enc));
     }
 
     /// Backward pass w.r.t. the inputs after [`forward`](Self::forward) on the same batch:
@@ -276,21 +288,12 @@ impl NerfField {
         d_dir: &mut Vec<[f32; 3]>,
     ) {
         let n = b.len();
-        b.d_colour_out.clear();
-        b.d_colour_out.extend(d_rgb[..n * 3].iter().zip(&b.rgb).map(|(d, c)| d * c * (1.0 - c)));
-        b.d_colour_in.resize(n * COLOUR_IN, 0.0);
         let mut scratch = std::mem::take(&mut b.weight_scratch);
         scratch.clear();
-        scratch.resize(self.colour.params.len().max(self.density.params.len()), 0.0);
-        let colour_len = self.colour.params.len();
-        self.colour.backward(
-            &b.colour_in,
-            n,
-            &mut b.col,
-            &b.d_colour_out,
-            &mut scratch[..colour_len],
-            Some(&mut b.d_colour_in),
-        );
+        scratch.resize(self.colour.params.len() + self.density.params.len(), 0.0);
+        let (colour_scratch, density_scratch) = scratch.split_at_mut(self.colour.params.len());
+        self.mlps_backward(b, d_sigma, d_rgb, colour_scratch, density_scratch);
+        b.weight_scratch = scratch;
         d_dir.clear();
         d_dir.extend((0..n).map(|s| {
             let jac = sh_degree4_jacobian(b.dirs[s]);
@@ -303,17 +306,6 @@ impl NerfField {
             }
             g
         }));
-        b.d_dens_out.resize(n * DENSITY_OUT, 0.0);
-        for s in 0..n {
-            let row = &mut b.d_dens_out[s * DENSITY_OUT..(s + 1) * DENSITY_OUT];
-            row[0] = d_sigma[s] * b.sigma[s];
-            row[1..].copy_from_slice(&b.d_colour_in[s * COLOUR_IN + SH_COEFFS..(s + 1) * COLOUR_IN]);
-        }
-        let d = self.grid.output_dim();
-        b.d_enc.resize(n * d, 0.0);
-        let density_len = self.density.params.len();
-        self.density.backward(&b.enc, n, &mut b.dens, &b.d_dens_out, &mut scratch[..density_len], Some(&mut b.d_enc));
-        b.weight_scratch = scratch;
         d_pos.clear();
         d_pos.resize(n, [0.0; 3]);
         self.grid.position_gradient_batch(&b.positions, &b.d_enc, d_pos);
