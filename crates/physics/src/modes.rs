@@ -139,6 +139,40 @@ impl ModalBasis {
         }
     }
 
+    /// dω_k²/dD per mode: how each frequency moves with the bending rigidity D, exactly
+    /// φ_kᵀ K_B φ_k (Hellmann–Feynman: the modes are M-normalised and K = K_T + D K_B is
+    /// linear in D, the prestress part K_T not depending on it). `solver` must be the one
+    /// the basis was computed from; K_B is assembled from a copy of its sheet with D
+    /// doubled, K_B = (K(2D) − K(D)) / D, which is exact by that linearity. ω_k² − D·(this)
+    /// is the part of the stiffness the prestress gives: how much of a mode bending holds.
+    pub fn bending_sensitivities(&self, solver: &SheetSolver) -> Result<Vec<f64>, PhysicsError> {
+        let sheet = solver.sheet();
+        if solver.mesh() != &self.mesh {
+            return Err(PhysicsError::Unsupported(
+                "bending_sensitivities: the solver's mesh is not the basis's".into(),
+            ));
+        }
+        let d = sheet.material.bending_rigidity();
+        let mut values = *sheet.material.values();
+        values.bending_rigidity_n_m = Some(2.0 * d);
+        let mut doubled = sheet.clone();
+        doubled.material = super::Material::new(values)?;
+        let map = solver.transverse_dofs();
+        let stiff = super::assembly::assemble_transverse(&doubled, &self.mesh, map).stiffness;
+        let base = &solver.transverse_system().stiffness;
+        let (mut a, mut b) = (vec![0.0; map.equations()], vec![0.0; map.equations()]);
+        Ok(self
+            .shapes
+            .iter()
+            .map(|shape| {
+                let x = map.restrict(shape);
+                stiff.mul(&x, &mut a);
+                base.mul(&x, &mut b);
+                x.iter().zip(a.iter().zip(&b)).map(|(xi, (ai, bi))| xi * (ai - bi)).sum::<f64>() / d
+            })
+            .collect())
+    }
+
     /// Mode `k`'s value at (s, t).
     pub fn shape_at(&self, k: usize, s: f64, t: f64) -> f64 {
         self.mesh.evaluate(&self.shapes[k], s, t).value

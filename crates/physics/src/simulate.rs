@@ -160,6 +160,21 @@ impl Simulation {
         Ok(())
     }
 
+    /// Lets go of `load` now: the sheet starts where `load` held it at rest (each kept
+    /// mode at its static amplitude F_k / ω_k², at rest) and from here on nothing holds it,
+    /// so it rings down freely (a released press). The held part the kept modes miss is
+    /// let go too: it lives in modes above the kept band, which ring out within a few
+    /// of their short periods.
+    pub fn release(&mut self, load: &LoadCase) {
+        let mut f = vec![0.0; self.basis.len()];
+        self.basis.modal_forces(load, &mut f);
+        let omega = self.basis.angular_frequencies();
+        let q: Vec<f64> = f.iter().zip(&omega).map(|(fk, w)| if *w > 0.0 { fk / (w * w) } else { 0.0 }).collect();
+        self.dynamics.set_state(&q, &vec![0.0; q.len()]);
+        self.constant.iter_mut().for_each(|c| *c = 0.0);
+        self.quasi_static.iter_mut().for_each(Vec::clear);
+    }
+
     /// Blows `wind` on the sheet from now on (`None`: still air).
     pub fn set_wind(&mut self, wind: Option<Wind>) {
         self.wind = wind.map(|w| {
@@ -336,6 +351,44 @@ mod tests {
             sim.displacement().unwrap_or_else(|e| panic!("{e}")).u_s().iter().fold(0.0f64, |m, v| m.max(v.abs())),
             0.0
         );
+    }
+
+    #[test]
+    fn a_released_press_starts_at_its_modal_dent_and_rings_down() {
+        let solver = press_solver();
+        let mut sim = Simulation::new(&solver, &SimulationConfig { modes: 12, ..Default::default() })
+            .unwrap_or_else(|e| panic!("{e}"));
+        let size = solver.sheet().size;
+        let load = LoadCase {
+            points: vec![PointLoad { at: [0.5 * size[0], 0.5 * size[1]], force: [0.0, 0.0, -1.0], radius: 0.03 }],
+            ..Default::default()
+        };
+        sim.release(&load);
+        let start = sim.displacement().unwrap_or_else(|e| panic!("{e}")).clone();
+        let peak = start.max_abs();
+        assert!(peak > 0.0);
+        // The start is the modal static solution: F_k / ω_k² per mode.
+        let mut f = vec![0.0; sim.basis().len()];
+        sim.basis().modal_forces(&load, &mut f);
+        let omega = sim.basis().angular_frequencies();
+        let (i, j) = (start.nx() / 2, start.ny() / 2);
+        let node = sim.basis().mesh().node(i, j);
+        let want: f64 =
+            (0..f.len()).map(|k| f[k] / (omega[k] * omega[k]) * sim.basis().node_values()[node * f.len() + k]).sum();
+        assert!((start.node(i, j)[2] - want).abs() <= 1e-12 * peak.max(1e-30), "{} vs {want}", start.node(i, j)[2]);
+        // Free and damped (ζ = 0.05): the energy falls and never grows.
+        let mut last = f64::INFINITY;
+        let mut energies = Vec::new();
+        for _ in 0..20 {
+            for _ in 0..100 {
+                sim.step();
+            }
+            let e = sim.dynamics.energy();
+            assert!(e <= last * (1.0 + 1e-12), "energy grew: {e} after {last}");
+            last = e;
+            energies.push(e);
+        }
+        assert!(energies[19] < 0.5 * energies[0], "{energies:?}");
     }
 
     #[test]

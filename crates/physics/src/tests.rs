@@ -543,3 +543,34 @@ fn contact_load_adjoint_gradient_matches_finite_differences() {
         );
     }
 }
+
+#[test]
+fn bending_sensitivities_match_the_frequencies_change_with_rigidity() {
+    // A hanging sheet stiff enough that bending holds a fair share of its low modes.
+    let d = 2e-3;
+    let make = |b: f64| hanging([0.5, 0.7], material(1e8, 0.3, 0.3, 5e-4, Some(b), 0.05), 8);
+    let base = make(d);
+    let modes = ModalBasis::compute(&base, 6).unwrap_or_else(|e| panic!("{e}"));
+    let sens = modes.bending_sensitivities(&base).unwrap_or_else(|e| panic!("{e}"));
+    let lambda = |m: &ModalBasis| m.angular_frequencies().iter().map(|w| w * w).collect::<Vec<_>>();
+    let h = 1e-4 * d;
+    let up = ModalBasis::compute(&make(d + h), 6).unwrap_or_else(|e| panic!("{e}"));
+    let down = ModalBasis::compute(&make(d - h), 6).unwrap_or_else(|e| panic!("{e}"));
+    let (l0, lu, ld) = (lambda(&modes), lambda(&up), lambda(&down));
+    let mut shares = Vec::new();
+    for k in 0..6 {
+        let fd = (lu[k] - ld[k]) / (2.0 * h);
+        assert!((sens[k] - fd).abs() <= 1e-5 * fd.abs(), "mode {k}: {} vs {fd}", sens[k]);
+        // Bending's share of ω² is between 0 and 1.
+        let share = d * sens[k] / l0[k];
+        assert!(share > 0.0 && share < 1.0, "mode {k}: bending share {share}");
+        shares.push(share);
+    }
+    // The swing about the pin is the weight's; modes with more waves are bending's too.
+    assert!(shares[0] < 0.01 && shares[5] > 0.05, "{shares:?}");
+    // Another mesh's solver is refused.
+    assert!(modes.bending_sensitivities(&make(d)).is_ok());
+    assert!(modes
+        .bending_sensitivities(&hanging([0.5, 0.7], material(1e8, 0.3, 0.3, 5e-4, Some(d), 0.05), 6))
+        .is_err());
+}
