@@ -13,6 +13,7 @@ pub mod input;
 pub mod load;
 pub mod materials;
 pub mod scene;
+pub mod sequence;
 
 pub use camera::{Aabb, Camera, Projection, Ray};
 pub use clock::{Clock, MonotonicClock, Timestamp, VirtualClock};

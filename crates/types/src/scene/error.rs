@@ -46,6 +46,15 @@ pub enum SceneError {
         /// What is wrong.
         message: String,
     },
+    /// A JSON index (a simulation's or a sequence's) did not parse or did not match its
+    /// schema; the message is serde_json's own, with line and column.
+    #[error("{origin}: {message}")]
+    Json {
+        /// The file the text came from.
+        origin: String,
+        /// serde_json's message.
+        message: String,
+    },
     /// Serialising to TOML failed (a value TOML cannot represent).
     #[error("cannot write scene as TOML: {0}")]
     Serialize(String),
