@@ -3,10 +3,12 @@
 
 use std::path::{Path, PathBuf};
 
+use image::RgbaImage;
 use selvedge_types::camera::Camera;
 use selvedge_types::scene::{
     BoundarySpec, DisplacementField, EdgeCondition, MaterialSpec, PrestressSpec, SceneSpec, SheetSpec, SCENE_FORMAT,
 };
+use selvedge_types::sequence::{SequenceFrame, SequenceIndex, SEQUENCE_FORMAT};
 use selvedge_types::{Clock, MonotonicClock};
 use serde::{Deserialize, Serialize};
 
@@ -44,7 +46,28 @@ pub struct TapestryOptions {
     pub displacement: Option<DisplacementField>,
     /// The light every view is rendered under (a moved light gives relit ground truth).
     pub lighting: Lighting,
+    /// When given, also render split `sequence`: the sheet in motion, filmed at every
+    /// instant from the same few cameras, with `sequence.json` indexing it.
+    pub sequence: Option<MotionSequence>,
 }
+
+/// A sheet in motion to film: one field per instant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionSequence {
+    /// Seconds of each instant, increasing.
+    pub times_s: Vec<f64>,
+    /// The field at each instant (sheet frame, on top of the rest folds).
+    pub fields: Vec<DisplacementField>,
+    /// Cameras filming it (fixed, seeded positions on the view cap, not the test ones).
+    pub cameras: usize,
+    /// Where the motion came from, recorded in `sequence.json`.
+    pub source: Option<String>,
+}
+
+/// The split a [`MotionSequence`] is written as.
+pub const SEQUENCE_SPLIT: &str = "sequence";
+/// The index of that split, in the dataset folder.
+pub const SEQUENCE_INDEX_FILE: &str = "sequence.json";
 
 impl Default for TapestryOptions {
     fn default() -> Self {
@@ -56,6 +79,7 @@ impl Default for TapestryOptions {
             samples_per_pixel_side: 4,
             displacement: None,
             lighting: Lighting::default(),
+            sequence: None,
         }
     }
 }
@@ -259,6 +283,9 @@ pub fn generate_tapestry(options: &TapestryOptions, out_dir: &Path) -> Result<Ge
     if let Some(d) = &options.displacement {
         d.check_extent(sheet.width_m, sheet.height_m, "displacement field")?;
     }
+    if let Some(seq) = &options.sequence {
+        seq.validate(sheet)?;
+    }
     std::fs::create_dir_all(out_dir).map_err(SynthError::io(out_dir))?;
 
     let folds = Folds::from_seed(options.seed, sheet.width_m, sheet.height_m);
@@ -286,6 +313,9 @@ pub fn generate_tapestry(options: &TapestryOptions, out_dir: &Path) -> Result<Ge
         let mut deformed = tapestry_renderer(&scene, &folds, &rig, options.seed, spp, Some(d.clone()))?;
         deformed.lighting = options.lighting;
         splits.push(write_split(&deformed, out_dir, "deformed_test", &test, rig.camera_angle_x, aabb)?);
+    }
+    if let Some(seq) = &options.sequence {
+        splits.push(write_sequence(&scene, &folds, &rig, options, seq, out_dir, aabb)?);
     }
 
     Ok(GenerateSummary {
@@ -318,22 +348,115 @@ pub fn write_split(
     camera_angle_x: f32,
     aabb: [[f64; 3]; 2],
 ) -> Result<SplitSummary, SynthError> {
+    let view = |k: usize| Ok((cameras[k], renderer.render_view(&cameras[k])));
+    write_views(cameras.len(), view, out_dir, split, camera_angle_x, aabb)
+}
+
+/// [`write_split`] for `count` views that `view(k)` renders (a sheet in motion has a
+/// renderer per instant), in order.
+fn write_views(
+    count: usize,
+    mut view: impl FnMut(usize) -> Result<(Camera, RgbaImage), SynthError>,
+    out_dir: &Path,
+    split: &str,
+    camera_angle_x: f32,
+    aabb: [[f64; 3]; 2],
+) -> Result<SplitSummary, SynthError> {
     let dir = out_dir.join(split);
     std::fs::create_dir_all(&dir).map_err(SynthError::io(&dir))?;
-    let digits = cameras.len().saturating_sub(1).to_string().len().max(3);
-    let mut frames = Vec::with_capacity(cameras.len());
-    for (k, cam) in cameras.iter().enumerate() {
+    let digits = count.saturating_sub(1).to_string().len().max(3);
+    let mut frames = Vec::with_capacity(count);
+    for k in 0..count {
         let name = format!("r_{k:0digits$}");
         let path = dir.join(format!("{name}.png"));
-        let img = renderer.render_view(cam);
+        let (cam, img) = view(k)?;
         img.save_with_format(&path, image::ImageFormat::Png)
             .map_err(|source| SynthError::Image { path: path.clone(), source })?;
         frames
-            .push(TransformsFrame { file_path: format!("./{split}/{name}"), transform_matrix: transform_matrix(cam) });
+            .push(TransformsFrame { file_path: format!("./{split}/{name}"), transform_matrix: transform_matrix(&cam) });
     }
     let file = TransformsFile { camera_angle_x: f64::from(camera_angle_x), aabb, frames };
     let path = out_dir.join(format!("transforms_{split}.json"));
     let text = serde_json::to_string_pretty(&file).map_err(|source| SynthError::Json { path: path.clone(), source })?;
     std::fs::write(&path, text + "\n").map_err(SynthError::io(&path))?;
-    Ok(SplitSummary { name: split.to_string(), views: cameras.len(), transforms: path })
+    Ok(SplitSummary { name: split.to_string(), views: count, transforms: path })
+}
+
+impl MotionSequence {
+    /// Checks the sequence: as many times as fields, times finite and increasing, at
+    /// least one camera, every field covering the sheet.
+    pub fn validate(&self, sheet: &SheetSpec) -> Result<(), SynthError> {
+        if self.fields.is_empty() || self.fields.len() != self.times_s.len() {
+            return Err(SynthError::option(
+                "sequence",
+                format!(
+                    "needs one time per field ({} times, {} fields, at least one)",
+                    self.times_s.len(),
+                    self.fields.len()
+                ),
+            ));
+        }
+        if self.cameras == 0 {
+            return Err(SynthError::option("sequence.cameras", "must be at least 1".to_string()));
+        }
+        if self.times_s.iter().any(|t| !t.is_finite()) || self.times_s.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(SynthError::option("sequence.times_s", "must be finite and increasing".to_string()));
+        }
+        for (k, f) in self.fields.iter().enumerate() {
+            f.check_extent(sheet.width_m, sheet.height_m, &format!("sequence field {k}"))?;
+        }
+        Ok(())
+    }
+}
+
+/// Films `seq` from its cameras into split [`SEQUENCE_SPLIT`] (instant-major: the views
+/// of instant k are `k·cameras ..`), copies each field beside it as the truth, and writes
+/// [`SEQUENCE_INDEX_FILE`].
+fn write_sequence(
+    scene: &SceneSpec,
+    folds: &Folds,
+    rig: &ViewRig,
+    options: &TapestryOptions,
+    seq: &MotionSequence,
+    out_dir: &Path,
+    aabb: [[f64; 3]; 2],
+) -> Result<SplitSummary, SynthError> {
+    let cameras = rig.test_cameras(seq.cameras, options.seed ^ 0x5e9a_0000_0000_0003);
+    let truth_dir = out_dir.join("sequence_truth");
+    std::fs::create_dir_all(&truth_dir).map_err(SynthError::io(&truth_dir))?;
+    let mut frames = Vec::with_capacity(seq.fields.len());
+    for (k, (time_s, field)) in seq.times_s.iter().zip(&seq.fields).enumerate() {
+        let truth = format!("sequence_truth/frame_{k:04}.csv");
+        field.save(out_dir.join(&truth))?;
+        frames.push(SequenceFrame {
+            time_s: *time_s,
+            views: (k * seq.cameras..(k + 1) * seq.cameras).collect(),
+            truth: Some(truth),
+        });
+    }
+    // One instant's renderer at a time (a fine tessellation each).
+    let mut current: Option<(usize, Renderer)> = None;
+    let view = |v: usize| -> Result<(Camera, RgbaImage), SynthError> {
+        let instant = v / seq.cameras;
+        if current.as_ref().map(|(k, _)| *k) != Some(instant) {
+            let field = seq.fields[instant].clone();
+            let mut r =
+                tapestry_renderer(scene, folds, rig, options.seed, options.samples_per_pixel_side, Some(field))?;
+            r.lighting = options.lighting;
+            current = Some((instant, r));
+        }
+        let cam = cameras[v % seq.cameras];
+        let img = current.as_ref().map(|(_, r)| r.render_view(&cam)).unwrap_or_else(|| RgbaImage::new(1, 1));
+        Ok((cam, img))
+    };
+    let summary = write_views(seq.fields.len() * seq.cameras, view, out_dir, SEQUENCE_SPLIT, rig.camera_angle_x, aabb)?;
+    let index = SequenceIndex {
+        format: SEQUENCE_FORMAT.to_string(),
+        split: SEQUENCE_SPLIT.to_string(),
+        cameras: seq.cameras,
+        frames,
+        source: seq.source.clone(),
+    };
+    index.save(out_dir.join(SEQUENCE_INDEX_FILE))?;
+    Ok(summary)
 }

@@ -44,7 +44,8 @@ pub mod views;
 
 pub use dataset::{
     generate_tapestry, scene_aabb, tapestry_renderer, tapestry_scene, transform_matrix, write_split, GenerateSummary,
-    SplitSummary, TapestryOptions, TransformsFile, TransformsFrame, REST_OFFSET_FILE,
+    MotionSequence, SplitSummary, TapestryOptions, TransformsFile, TransformsFrame, REST_OFFSET_FILE,
+    SEQUENCE_INDEX_FILE, SEQUENCE_SPLIT,
 };
 pub use error::SynthError;
 pub use folds::Folds;

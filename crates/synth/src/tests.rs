@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 use selvedge_types::camera::{Camera, Ray};
 use selvedge_types::scene::SceneSpec;
+use selvedge_types::sequence::SequenceIndex;
 
 use super::*;
 
@@ -257,4 +258,37 @@ fn options_are_validated() {
     let e = generate_tapestry(&tiny(0), &blocker.join("sub")).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(e.contains("selvedge-synth-blocker"), "{e}");
     let _ = std::fs::remove_file(&blocker);
+}
+
+#[test]
+fn a_motion_sequence_is_filmed_from_fixed_cameras_and_indexed() {
+    let dir = TestDir::new("sequence");
+    let field =
+        |a: f64| DisplacementField::from_fn(5, 7, 1.0, 1.4, move |s, t| [0.0, 0.0, a * (s * 3.0).sin() * (1.4 - t)]);
+    let fields: Vec<_> = [0.05, -0.03, 0.01].iter().map(|&a| field(a).unwrap_or_else(|e| panic!("{e}"))).collect();
+    let seq = MotionSequence { times_s: vec![0.0, 0.1, 0.2], fields: fields.clone(), cameras: 2, source: None };
+    let opts = TapestryOptions { sequence: Some(seq.clone()), ..tiny(4) };
+    let summary = generate(&opts, &dir.0);
+    assert_eq!(summary.splits.last().map(|s| (s.name.as_str(), s.views)), Some((SEQUENCE_SPLIT, 6)));
+    let index = SequenceIndex::load(dir.0.join(SEQUENCE_INDEX_FILE), Some(6)).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(index.cameras, 2);
+    assert_eq!(index.frames[1].views, vec![2, 3]);
+    // The truth beside each instant is its field; the same camera sees the motion.
+    for (k, f) in index.frames.iter().enumerate() {
+        let truth = f.truth.as_ref().map(|t| dir.0.join(t)).unwrap_or_default();
+        assert_eq!(DisplacementField::load(&truth).ok().as_ref(), Some(&fields[k]));
+    }
+    let text = std::fs::read_to_string(dir.0.join("transforms_sequence.json")).unwrap_or_else(|e| panic!("{e}"));
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{e}"));
+    let m = |i: usize| v["frames"][i]["transform_matrix"].to_string();
+    assert_eq!(m(0), m(2));
+    assert_ne!(m(0), m(1));
+    let img = |i: usize| image::open(dir.0.join(format!("sequence/r_{i:03}.png"))).map(|i| i.to_rgba8().into_raw());
+    assert_ne!(img(0).ok(), img(2).ok(), "the moving sheet should look different to the same camera");
+    // Bad sequences are refused before anything is written.
+    let bad = MotionSequence { times_s: vec![0.0, 0.0, 0.2], ..seq.clone() };
+    let e = generate_tapestry(&TapestryOptions { sequence: Some(bad), ..tiny(4) }, &dir.0).err();
+    assert!(e.map(|e| e.to_string()).unwrap_or_default().contains("times_s"));
+    let none = MotionSequence { cameras: 0, ..seq };
+    assert!(generate_tapestry(&TapestryOptions { sequence: Some(none), ..tiny(4) }, &dir.0).is_err());
 }
