@@ -94,8 +94,47 @@ pub fn fit_deformation(
     views: &FitViews,
     basis: &dyn Basis,
     options: &FitOptions,
+    progress: impl FnMut(FitProgress),
+) -> Result<FitOutcome, FitError> {
+    fit_deformation_from(clock, model, rest, views, basis, basis.initial(), options, progress)
+}
+
+/// The photometric loss of `basis`'s field at `params` over a fixed sample of about
+/// `pixels` of `views` (every k-th pixel, unweighted), as the fit reports its losses.
+pub fn photometric_loss(
+    model: &NerfModel,
+    rest: &RestSheet,
+    views: &FitViews,
+    basis: &dyn Basis,
+    params: &[f64],
+    pixels: usize,
+) -> Result<f64, FitError> {
+    let report = views.every(views.len().div_ceil(pixels.max(1)));
+    let field = basis.field(params)?;
+    let map = rest.deform(&field, "the fitted field")?;
+    Ok(model.photometric_gradient(&model.deformed_sampler(&map), &report).loss)
+}
+
+/// [`fit_deformation`] from the parameters `start` instead of the basis's own start (a
+/// warm start from a neighbouring instant's answer).
+#[allow(clippy::too_many_arguments)]
+pub fn fit_deformation_from(
+    clock: &dyn Clock,
+    model: &NerfModel,
+    rest: &RestSheet,
+    views: &FitViews,
+    basis: &dyn Basis,
+    start_params: Vec<f64>,
+    options: &FitOptions,
     mut progress: impl FnMut(FitProgress),
 ) -> Result<FitOutcome, FitError> {
+    if start_params.len() != basis.initial().len() {
+        return Err(FitError::Views(format!(
+            "a start of {} parameters for a basis of {}",
+            start_params.len(),
+            basis.initial().len()
+        )));
+    }
     let start = clock.now();
     let elapsed = || clock.now().seconds_since(start);
     let mut rng = Pcg64::seed_from_u64(options.seed);
@@ -112,7 +151,7 @@ pub fn fit_deformation(
         let map = rest.deform(&flat, "the rest sheet")?;
         model.photometric_gradient(&model.deformed_sampler(&map), &report).loss
     };
-    let mut params = basis.initial();
+    let mut params = start_params;
     basis.project(&mut params);
     let loss_initial = loss_of(&params)?;
     let steps = basis.step_sizes();

@@ -10,7 +10,10 @@
 //!   ([`ModeBasis`]), or a contact load through the static solver ([`LoadBasis`], an
 //!   equilibrium by construction, its gradient by one adjoint solve);
 //! - [`fit`]: the descent (Adam on mini-batches of pixels, a time and step budget) and its
-//!   report.
+//!   report;
+//! - [`material`]: bending rigidity and damping from a sheet ringing down, by variable
+//!   projection over the modal free response (`fit-material`), each instant's field
+//!   fitted by the descent first.
 //!
 //! The photometric gradient itself lives in core ([`selvedge_core::deform::photometric`]),
 //! the load's in physics ([`selvedge_physics::SheetSolver::solve_transverse`]). This crate
@@ -18,10 +21,12 @@
 
 pub mod basis;
 pub mod fit;
+pub mod material;
 pub mod views;
 
 pub use basis::{Basis, BasisKind, GridBasis, LoadBasis, ModeBasis};
-pub use fit::{conditioning, fit_deformation, Conditioning, FitOptions, FitOutcome, FitProgress};
+pub use fit::{conditioning, fit_deformation, fit_deformation_from, Conditioning, FitOptions, FitOutcome, FitProgress};
+pub use material::{fit_instants, identify_material, Estimate, MaterialFit, MaterialFitOptions, MotionObservation};
 pub use views::{FitViews, ViewSelection};
 
 /// What can go wrong fitting a deformation.
