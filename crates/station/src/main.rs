@@ -28,6 +28,8 @@ enum Command {
     Bake(cmd::bake::BakeArgs),
     /// Recover how the fabric moved from views of it deformed (grid, modes or a contact load).
     FitDeformation(cmd::fit::FitDeformationArgs),
+    /// Identify the fabric's bending rigidity and damping from a filmed sequence of it ringing down.
+    FitMaterial(cmd::fit_material::FitMaterialArgs),
     /// Score rendered views against a split's images (PSNR, SSIM).
     Eval(cmd::eval::EvalArgs),
     /// Signal filters over CSV streams (One Euro).
@@ -93,6 +95,7 @@ fn main() -> ExitCode {
         Command::Render(a) => cmd::render::run(a).map(|_| ()),
         Command::Bake(a) => cmd::bake::run(a).map(|_| ()),
         Command::FitDeformation(a) => cmd::fit::run(a).map(|_| ()),
+        Command::FitMaterial(a) => cmd::fit_material::run(a).map(|_| ()),
         Command::Eval(a) => cmd::eval::run(a).map(|_| ()),
         Command::Filter(a) => cmd::filter::run(a),
         Command::Hid(a) => cmd::hid::run(a),

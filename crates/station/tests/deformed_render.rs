@@ -509,6 +509,115 @@ fn fit_recovers_the_press(fx: &Pressed) {
     assert!(e.contains("view 7") && e.contains("3 frames"), "{e}");
 }
 
+/// A press released on the tapestry rings down (`physics simulate --release`), is filmed
+/// (`scene --displacement-sequence`), and `fit-material` identifies the fabric's damping
+/// and rigidity: exactly from the sequence's true fields, and through the views end to
+/// end (here the plumbing: a short fit of a 300-step model).
+fn fit_material_from_a_ringing(fx: &Pressed) {
+    let load = fx.path("release.toml");
+    std::fs::write(&load, "[[point]]\nat_m = [0.35, 0.8]\nforce_n = [0.0, 0.0, -0.05]\nradius_m = 0.03\n")
+        .expect("write");
+    let sim = fx.path("ringing");
+    let scene_toml = fx.scene.join("scene.toml");
+    selvedge(&[
+        "physics",
+        "simulate",
+        "--scene",
+        s(&scene_toml),
+        "--release",
+        s(&load),
+        "--seconds",
+        "1.2",
+        "--fps",
+        "10",
+        "--modes",
+        "8",
+        "--out",
+        s(&sim),
+    ]);
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sim.join("index.json")).expect("index")).expect("JSON");
+    assert_eq!(index["frames"].as_array().map(Vec::len), Some(13), "{index}");
+    let filmed = fx.path("filmed");
+    selvedge(&[
+        "scene",
+        "--out",
+        s(&filmed),
+        "--res",
+        "96",
+        "--train-views",
+        "0",
+        "--test-views",
+        "0",
+        "--displacement-sequence",
+        s(&sim),
+        "--sequence-cameras",
+        "2",
+    ]);
+    let sequence = filmed.join("sequence.json");
+    assert!(sequence.is_file() && filmed.join("transforms_sequence.json").is_file());
+    let fit = |extra: &[&str]| -> serde_json::Value {
+        let out = fx.path("material.toml");
+        let args = [
+            "fit-material",
+            "--model",
+            s(&fx.model),
+            "--data",
+            s(&filmed),
+            "--sequence",
+            s(&sequence),
+            "--out",
+            s(&out),
+            "--modes",
+            "8",
+            "--start-rigidity",
+            "1e-4",
+            "--start-damping",
+            "0.02",
+            "--json",
+        ];
+        let stdout = selvedge(&[&args[..], extra].concat());
+        assert!(std::fs::read_to_string(&out).expect("material.toml").contains("[fitted]"));
+        serde_json::from_str(stdout.lines().last().expect("summary")).expect("JSON")
+    };
+    let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    // The exact fields: the mechanics alone. The fit's own modes are on its own mesh,
+    // not the simulation's, so not to rounding.
+    let exact = fit(&["--from-truth"]);
+    eprintln!("fit-material --from-truth: {exact}");
+    // The sequence was simulated with the scene's own material: that is the truth.
+    let (d, z) = (&exact["fit"]["bending_rigidity_n_m"], &exact["fit"]["damping_ratio"]);
+    let (true_d, true_z) = (num(&exact["scene_bending_rigidity_n_m"]), num(&exact["scene_damping_ratio"]));
+    assert!(true_d > 0.0 && true_z > 0.0 && (true_d / 1e-4 - 1.0).abs() > 0.15, "{exact}");
+    assert!((num(&z["value"]) / true_z - 1.0).abs() < 0.05, "{exact}");
+    assert!((num(&d["value"]) / true_d - 1.0).abs() < 0.15, "{exact}");
+    // Through the views: the fields come back and the verdicts are stated.
+    let seen = fit(&["--iterations", "15", "--batch", "512"]);
+    eprintln!("fit-material: {seen}");
+    assert_eq!(seen["instants"].as_u64(), Some(13), "{seen}");
+    assert!(num(&seen["fields_rms_error_m"]) < 0.01, "{seen}");
+    for v in ["bending_rigidity_n_m", "damping_ratio"] {
+        let e = &seen["fit"][v];
+        assert!(num(&e["value"]) > 0.0 && e["determined"].is_boolean(), "{seen}");
+    }
+    // A foreign index is refused by name.
+    let foreign = fx.path("foreign.json");
+    std::fs::write(&foreign, r#"{"format": "other/1", "split": "sequence", "cameras": 2, "frames": []}"#)
+        .expect("write");
+    let e = failure(&[
+        "fit-material",
+        "--model",
+        s(&fx.model),
+        "--data",
+        s(&filmed),
+        "--sequence",
+        s(&foreign),
+        "--out",
+        s(&fx.path("m2.toml")),
+    ]);
+    assert!(e.contains("foreign.json") && e.contains("format"), "{e}");
+}
+
 #[test]
 fn pressed_tapestry_matches_its_ground_truth() {
     let fx = Pressed::make();
@@ -518,6 +627,7 @@ fn pressed_tapestry_matches_its_ground_truth() {
     scores_against_ground_truth(&fx, &renders);
     baked_surface_scores_like_the_nerf(&fx, &renders);
     fit_recovers_the_press(&fx);
+    fit_material_from_a_ringing(&fx);
     relit_views_follow_the_moved_light(&fx);
     errors_name_the_file(&fx);
 }

@@ -6,6 +6,7 @@ pub mod devices;
 pub mod eval;
 pub mod filter;
 pub mod fit;
+pub mod fit_material;
 pub mod flags;
 pub mod hid;
 pub mod imu;

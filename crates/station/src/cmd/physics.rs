@@ -14,6 +14,7 @@ use selvedge_physics::{
 use selvedge_types::load::LoadSpec;
 use selvedge_types::materials::MaterialLibrary;
 use selvedge_types::scene::{EdgeCondition, SceneSpec};
+use selvedge_types::sequence::{SimulationFrame, SimulationIndex, SIMULATION_FORMAT};
 use selvedge_types::{Clock, MonotonicClock};
 
 use crate::output::print_json;
@@ -149,6 +150,11 @@ struct SimulateArgs {
     /// A constant load applied from t = 0.
     #[arg(long)]
     load: Option<PathBuf>,
+    /// A load that held the sheet until t = 0 and is let go then: the sheet starts in
+    /// the kept modes' static dent under it, at rest, and rings down (what
+    /// `fit-material` identifies damping and stiffness from).
+    #[arg(long)]
+    release: Option<PathBuf>,
     /// Simulated seconds.
     #[arg(long, default_value_t = 2.0)]
     seconds: f64,
@@ -195,25 +201,6 @@ pub struct ModesSummary {
     pub dofs: usize,
     /// Wall time.
     pub seconds: f64,
-}
-
-#[derive(Debug, serde::Serialize)]
-struct FrameEntry {
-    time_s: f64,
-    file: String,
-    max_abs_u_n_m: f64,
-}
-
-#[derive(Debug, serde::Serialize)]
-struct SimulationIndex {
-    format: &'static str,
-    fps: f64,
-    seconds: f64,
-    step_s: f64,
-    modes: usize,
-    wind: Option<&'static str>,
-    frequencies_hz: Vec<f64>,
-    frames: Vec<FrameEntry>,
 }
 
 /// Runs the command.
@@ -322,12 +309,15 @@ fn simulate(a: SimulateArgs) -> Result<()> {
     if a.modes == 0 {
         bail!("--modes must be at least 1");
     }
-    if a.wind.is_none() && a.load.is_none() {
-        bail!("nothing drives the sheet: give --wind and/or --load");
+    if a.wind.is_none() && a.load.is_none() && a.release.is_none() {
+        bail!("nothing drives the sheet: give --wind, --load and/or --release");
     }
     let solver = build_solver(&a.sheet)?;
     let config = SimulationConfig { modes: a.modes, ..Default::default() };
     let mut sim = Simulation::new(&solver, &config)?;
+    if let Some(p) = &a.release {
+        sim.release(&load_case(p)?);
+    }
     if let Some(p) = &a.load {
         sim.set_constant_load(&load_case(p)?);
     }
@@ -344,7 +334,7 @@ fn simulate(a: SimulateArgs) -> Result<()> {
             let field = sim.displacement()?;
             let file = format!("frame_{:04}.csv", frames.len());
             field.save(a.out.join(&file))?;
-            frames.push(FrameEntry { time_s: time, file, max_abs_u_n_m: field.max_abs() });
+            frames.push(SimulationFrame { time_s: time, file, max_abs_u_n_m: field.max_abs() });
             next_frame += frame_every;
         }
         if sim.steps() == total_steps {
@@ -353,12 +343,13 @@ fn simulate(a: SimulateArgs) -> Result<()> {
         sim.step();
     }
     let index = SimulationIndex {
-        format: "selvedge-simulation/1",
+        format: SIMULATION_FORMAT.to_string(),
         fps: a.fps,
         seconds: a.seconds,
         step_s: dt,
         modes: sim.basis().len(),
-        wind: a.wind.map(|w| w.level().name()),
+        wind: a.wind.map(|w| w.level().name().to_string()),
+        released: a.release.as_ref().map(|p| p.display().to_string()),
         frequencies_hz: sim.basis().frequencies_hz(),
         frames,
     };

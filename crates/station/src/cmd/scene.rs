@@ -5,8 +5,9 @@
 use crate::output::print_json;
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use selvedge_synth::{generate_tapestry, tapestry_scene, DisplacementShape, Lighting, TapestryOptions};
+use selvedge_synth::{generate_tapestry, tapestry_scene, DisplacementShape, Lighting, MotionSequence, TapestryOptions};
 use selvedge_types::scene::DisplacementField;
+use selvedge_types::sequence::SimulationIndex;
 use std::path::PathBuf;
 
 /// Where `--displacement-shape` writes its field, inside the output folder.
@@ -42,6 +43,18 @@ pub struct SceneArgs {
     /// also written as `displacement.csv` in the output folder.
     #[arg(long, value_name = "SHAPE")]
     pub displacement_shape: Option<DisplacementShape>,
+    /// Also film a sheet in motion: the frames of a `physics simulate` output folder
+    /// (its index.json), each instant from the same --sequence-cameras cameras, as split
+    /// `sequence` with `sequence.json` indexing it and each frame's field as its truth
+    /// (`sequence_truth/`): what `fit-material` identifies a material from.
+    #[arg(long, value_name = "DIR")]
+    pub displacement_sequence: Option<PathBuf>,
+    /// Cameras filming --displacement-sequence.
+    #[arg(long, default_value_t = 3)]
+    pub sequence_cameras: usize,
+    /// Film only every k-th frame of --displacement-sequence.
+    #[arg(long, default_value_t = 1)]
+    pub sequence_every: usize,
     /// Render every view with the light turned by YAW,PITCH degrees (about +y, after
     /// about +x): relit ground truth for `selvedge render --rotate-light-deg`.
     #[arg(long, value_name = "YAW,PITCH", allow_hyphen_values = true)]
@@ -70,6 +83,10 @@ pub fn run(a: SceneArgs) -> Result<()> {
         }
         (None, None) => None,
     };
+    let sequence = match &a.displacement_sequence {
+        Some(dir) => Some(motion_sequence(dir, a.sequence_cameras, a.sequence_every)?),
+        None => None,
+    };
     let mut lighting = Lighting::default();
     if let Some(turn) = a.rotate_light_deg {
         lighting.direction = (turn.rotation() * lighting.direction).normalize();
@@ -81,6 +98,7 @@ pub fn run(a: SceneArgs) -> Result<()> {
         seed: a.seed,
         displacement,
         lighting,
+        sequence,
         ..TapestryOptions::default()
     };
     let summary =
@@ -91,4 +109,19 @@ pub fn run(a: SceneArgs) -> Result<()> {
         eprintln!("wrote the tapestry scene to {}", a.out.display());
     }
     Ok(())
+}
+
+/// The frames of a simulation folder as a sequence to film (every `every`-th).
+fn motion_sequence(dir: &std::path::Path, cameras: usize, every: usize) -> Result<MotionSequence> {
+    if every == 0 {
+        bail!("--sequence-every must be at least 1");
+    }
+    let (index, base) = SimulationIndex::load(dir)?;
+    let mut times_s = Vec::new();
+    let mut fields = Vec::new();
+    for f in index.frames.iter().step_by(every) {
+        times_s.push(f.time_s);
+        fields.push(DisplacementField::load(base.join(&f.file))?);
+    }
+    Ok(MotionSequence { times_s, fields, cameras, source: Some(dir.display().to_string()) })
 }
