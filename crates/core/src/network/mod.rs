@@ -22,7 +22,7 @@ mod local;
 mod train;
 
 pub use local::{LoadSupport, LocalUpdate, LocalUpdateReport};
-pub use train::{relative_l2, NetworkTrainer, TrainReport};
+pub use train::{relative_l2, Collocation, NetworkTrainer, TrainReport};
 
 use encoding::{LevelTap, SplineGridEncoding};
 use jet::Jet;

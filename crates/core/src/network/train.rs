@@ -33,6 +33,36 @@ pub struct TrainReport {
     pub energy: f64,
 }
 
+impl TrainReport {
+    /// The loss trained on: the sum of the terms.
+    pub fn total(&self) -> f64 {
+        self.strong_form() + self.energy
+    }
+
+    /// The residual terms alone (all but the energy): zero at the equilibrium.
+    pub fn strong_form(&self) -> f64 {
+        self.mechanics + self.hooke + self.normal + self.boundary
+    }
+}
+
+/// A fixed set of collocation points ([`NetworkTrainer::draw_collocation`]).
+#[derive(Debug, Clone)]
+pub struct Collocation {
+    samples: Vec<Sample>,
+}
+
+impl Collocation {
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+}
+
 /// One collocation point: interior or on an edge.
 #[derive(Debug, Clone, Copy)]
 pub(super) enum Sample {
@@ -234,9 +264,25 @@ impl NetworkTrainer {
 
     /// Loss terms and their gradient for one batch.
     pub(super) fn batch_loss(&self, samples: &[Sample]) -> (TrainReport, Vec<f64>) {
+        self.batch_loss_of(&self.network, samples)
+    }
+
+    /// A fixed draw of collocation points (one training batch's), to weigh many
+    /// parameter vectors on the same points (a joint fit's physics term).
+    pub fn draw_collocation(&mut self) -> Collocation {
+        Collocation { samples: self.samples() }
+    }
+
+    /// The loss terms of `network` (this trainer's, with other weights) on `points`, and
+    /// the gradient of their sum ([`TrainReport::total`]) with respect to its parameters.
+    pub fn physics_loss(&self, network: &DeformationNetwork, points: &Collocation) -> (TrainReport, Vec<f64>) {
+        self.batch_loss_of(network, &points.samples)
+    }
+
+    fn batch_loss_of(&self, net: &DeformationNetwork, samples: &[Sample]) -> (TrainReport, Vec<f64>) {
         let n_int = samples.iter().filter(|s| matches!(s, Sample::Interior(..))).count().max(1) as f64;
         let n_edge = samples.iter().filter(|s| matches!(s, Sample::Edge(..))).count().max(1) as f64;
-        let np = self.network.parameter_count();
+        let np = net.parameter_count();
         // Chunks of a fixed size summed in order: the same batch gives the same bits
         // whatever the thread count or the pool's scheduling (a replay is repeatable).
         let chunk = 64;
@@ -247,8 +293,8 @@ impl NetworkTrainer {
                 let mut rep = TrainReport::default();
                 let mut tape = Tape::default();
                 for s in part {
-                    let g = self.point_loss(s, [n_int, n_edge], &mut tape, &mut rep);
-                    self.network.backward(&tape, &g, &mut grad);
+                    let g = self.point_loss(net, s, [n_int, n_edge], &mut tape, &mut rep);
+                    net.backward(&tape, &g, &mut grad);
                 }
                 (rep, grad)
             })
@@ -265,24 +311,31 @@ impl NetworkTrainer {
     }
 
     /// Loss contributions of one point and the adjoint of the outputs.
-    fn point_loss(&self, sample: &Sample, counts: [f64; 2], tape: &mut Tape, rep: &mut TrainReport) -> NetworkPoint {
+    fn point_loss(
+        &self,
+        net: &DeformationNetwork,
+        sample: &Sample,
+        counts: [f64; 2],
+        tape: &mut Tape,
+        rep: &mut TrainReport,
+    ) -> NetworkPoint {
         let mat = &self.sheet.material;
         let (d, nu) = (mat.bending_rigidity(), mat.poisson_ratio());
-        let ms = self.network.m_scale;
+        let ms = net.m_scale;
         let [n_int, n_edge] = counts;
         let mut g = NetworkPoint::default();
         // Energy terms are in units of the load's work scale P·w_scale.
-        let e_scale = self.terms.total_force * self.network.w_scale;
+        let e_scale = self.terms.total_force * net.w_scale;
         match *sample {
             Sample::Load([s, t], weight) => {
-                let p = self.network.forward(s, t, tape);
+                let p = net.forward(s, t, tape);
                 // −∫ f w dA over the contact, by its quadrature (weights sum to the force).
                 rep.energy -= weight * p.w.v / e_scale;
                 g.w.v -= weight / e_scale;
                 g
             }
             Sample::Interior([s, t], area) => {
-                let p = self.network.forward(s, t, tape);
+                let p = net.forward(s, t, tape);
                 let [nss, ntt, _] = self.sheet.prestress.at(s, t);
                 // ∂N/∂s and ∂N/∂t by central differences of the (piecewise linear) prestress.
                 let e = 1e-6 * self.sheet.size[0].max(self.sheet.size[1]);
@@ -314,8 +367,7 @@ impl NetworkTrainer {
                 g.w.tt -= d * (ch[1] + nu * ch[0]);
                 g.w.st -= d * (1.0 - nu) * ch[2];
                 // Normal continuity, in units of the contact: (r²/w_scale)² |∇∇w|².
-                let k = (self.terms.contact_radius * self.terms.contact_radius / self.network.w_scale).powi(2)
-                    * NORMAL_WEIGHT;
+                let k = (self.terms.contact_radius * self.terms.contact_radius / net.w_scale).powi(2) * NORMAL_WEIGHT;
                 rep.normal += k * (w.ss * w.ss + w.tt * w.tt + 2.0 * w.st * w.st) / n_int;
                 g.w.ss += 2.0 * k * w.ss / n_int;
                 g.w.tt += 2.0 * k * w.tt / n_int;
@@ -337,7 +389,7 @@ impl NetworkTrainer {
                 g
             }
             Sample::Edge([s, t], axis, free) => {
-                let p = self.network.forward(s, t, tape);
+                let p = net.forward(s, t, tape);
                 let (w, m) = (p.w, p.m);
                 let mnn = if axis == 0 { m[0] } else { m[1] };
                 let rm = mnn.v / ms;
@@ -380,7 +432,7 @@ impl NetworkTrainer {
             .map(|(i, &p)| Sample::Interior(p, if i % 2 == 0 { share } else { 0.0 }))
             .collect();
         let (r, g) = self.batch_loss(&samples);
-        (r.mechanics + r.hooke + r.normal + r.boundary + r.energy, g)
+        (r.total(), g)
     }
 
     /// Mutable network (for tests that perturb parameters).
