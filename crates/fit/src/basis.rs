@@ -14,6 +14,9 @@
 //!   radius) through the static solver, so the result is an equilibrium of the sheet by
 //!   construction; dL/dθ = λᵀ ∂f/∂θ with λ from one adjoint solve K λ = Eᵀ g (E the
 //!   sampling of the solution at the field's nodes) (`--basis load`).
+//! - [`NetworkBasis`](crate::network::NetworkBasis): the paper's deformation network,
+//!   trained from the mechanics for a measured load, then fitted to the views with its
+//!   physics loss kept in the objective (`--basis network`).
 
 use selvedge_core::deform::NodalGradient;
 use selvedge_physics::loads::PointLoad;
@@ -34,6 +37,8 @@ pub enum BasisKind {
     Modes,
     /// A contact load through the solver.
     Load,
+    /// The deformation network's weights, with its physics loss (`network`).
+    Network,
 }
 
 impl BasisKind {
@@ -43,6 +48,7 @@ impl BasisKind {
             BasisKind::Grid => "grid",
             BasisKind::Modes => "modes",
             BasisKind::Load => "load",
+            BasisKind::Network => "network",
         }
     }
 }

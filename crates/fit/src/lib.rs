@@ -9,6 +9,8 @@
 //!   membrane-and-bending energy as the prior), the sheet's lowest modes
 //!   ([`ModeBasis`]), or a contact load through the static solver ([`LoadBasis`], an
 //!   equilibrium by construction, its gradient by one adjoint solve);
+//! - [`network`]: the paper's deformation network as a basis, trained from the mechanics
+//!   for a measured load and then fitted to the views and the physics together;
 //! - [`fit`]: the descent (Adam on mini-batches of pixels, a time and step budget) and its
 //!   report;
 //! - [`material`]: bending rigidity and damping from a sheet ringing down, by variable
@@ -22,11 +24,13 @@
 pub mod basis;
 pub mod fit;
 pub mod material;
+pub mod network;
 pub mod views;
 
 pub use basis::{Basis, BasisKind, GridBasis, LoadBasis, ModeBasis};
 pub use fit::{conditioning, fit_deformation, fit_deformation_from, Conditioning, FitOptions, FitOutcome, FitProgress};
 pub use material::{fit_instants, identify_material, Estimate, MaterialFit, MaterialFitOptions, MotionObservation};
+pub use network::{NetworkBasis, NetworkBasisOptions, DEFAULT_MECHANICS_WEIGHT};
 pub use views::{FitViews, ViewSelection};
 
 /// What can go wrong fitting a deformation.

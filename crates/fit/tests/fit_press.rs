@@ -7,7 +7,12 @@ use selvedge_core::deform::RestSheet;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::RenderOptions;
 use selvedge_core::rgba::RgbaImage;
-use selvedge_fit::{conditioning, fit_deformation, Basis, FitOptions, FitViews, GridBasis, LoadBasis, ModeBasis};
+use selvedge_fit::{
+    conditioning, fit_deformation, Basis, FitOptions, FitViews, GridBasis, LoadBasis, ModeBasis, NetworkBasis,
+    NetworkBasisOptions,
+};
+use selvedge_physics::loads::PointLoad;
+use selvedge_physics::LoadCase;
 use selvedge_physics::{Material, Prestress, Sheet};
 use selvedge_types::camera::Camera;
 use selvedge_types::materials::MaterialValues;
@@ -199,4 +204,69 @@ fn fit_load(
     let fit = fit_deformation(&clock, model, rest, &views, &basis, &options, |_| {}).unwrap_or_else(|e| panic!("{e}"));
     let c = conditioning(model, rest, &views, &basis, &fit, 2048, 0).unwrap_or_else(|e| panic!("{e}"));
     (fit, c)
+}
+
+/// The paper's path: the deformation network trained from the mechanics for the load the
+/// station measured, then fitted to the views with its physics loss kept. The force
+/// sensor here reads 30 % low, so the mechanics-only network presses too shallow; the
+/// views pull the joint answer towards the truth and off the measured load's equilibrium.
+#[test]
+fn the_network_fitted_jointly_corrects_a_load_that_reads_low() {
+    let model = slab_model();
+    let rest = RestSheet::new(&slab_sheet(), None).unwrap_or_else(|e| panic!("{e}"));
+    let sheet = physics_sheet();
+    let probe = LoadBasis::new(&sheet, 0.01, [0.72, 0.43], 0.04).unwrap_or_else(|e| panic!("{e}"));
+    let truth_params = probe.initial();
+    let truth = probe.field(&truth_params).unwrap_or_else(|e| panic!("{e}"));
+    let cams = cameras();
+    let images = observe(&model, &rest, &truth, &cams);
+    let views = FitViews::from_images(
+        &model,
+        cams.iter().zip(&images).enumerate().map(|(k, (c, im))| (format!("v{k}"), *c, im)),
+        [1.0; 3],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let measured = LoadCase {
+        points: vec![PointLoad { at: [0.72, 0.43], force: [0.0, 0.0, 0.7 * truth_params[2]], radius: 0.01 }],
+        ..Default::default()
+    };
+    let options = NetworkBasisOptions { pretrain_steps: 1000, ..NetworkBasisOptions::default() };
+    let basis = NetworkBasis::new(&sheet, measured, &options).unwrap_or_else(|e| panic!("{e}"));
+    let start = basis.field(&basis.initial()).unwrap_or_else(|e| panic!("{e}"));
+    // The physics loss knows the depth the measured load makes: scaled either way, the
+    // mechanics-only network costs more.
+    let at = |k: f64| {
+        let mut net = basis.network(&basis.initial());
+        net.scale_outputs(k);
+        basis.physics_loss(net.params()).total()
+    };
+    let (shallow, start_loss, deep) = (at(0.7), at(1.0), at(1.43));
+    assert!(shallow > start_loss && deep > start_loss, "{shallow} / {start_loss} / {deep}");
+    let low = probe.field(&[0.72, 0.43, 0.7 * truth_params[2]]).unwrap_or_else(|e| panic!("{e}"));
+    let clock = MonotonicClock::new();
+    let fit_options =
+        FitOptions { iterations: 100, seconds: 600.0, batch: 2048, report_pixels: 8000, ..FitOptions::default() };
+    let fit =
+        fit_deformation(&clock, &model, &rest, &views, &basis, &fit_options, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    let (start_rms, fit_rms) = (rms_u_n(&start, &truth), rms_u_n(&fit.field, &truth));
+    let (start_eq, fit_eq) = (rms_u_n(&start, &low), rms_u_n(&fit.field, &low));
+    let physics = (basis.physics_loss(&basis.initial()).total(), basis.physics_loss(&fit.params).total());
+    eprintln!(
+        "network: u_n RMS from the truth {:.2} → {:.2} mm, from the measured load's equilibrium {:.2} → {:.2} mm; \
+         loss {:.3e} → {:.3e}; physics loss {:.3e} → {:.3e}",
+        1e3 * start_rms,
+        1e3 * fit_rms,
+        1e3 * start_eq,
+        1e3 * fit_eq,
+        fit.loss_initial,
+        fit.loss_final,
+        physics.0,
+        physics.1
+    );
+    // The mechanics alone learn the measured load's equilibrium ...
+    assert!(start_eq < 0.3 * start_rms, "the network did not learn its load: {start_eq} vs {start_rms}");
+    // ... and the views move the answer towards what they show.
+    assert!(fit.loss_final < 0.5 * fit.loss_initial, "{} → {}", fit.loss_initial, fit.loss_final);
+    assert!(fit_rms < 0.6 * start_rms, "u_n RMS {start_rms} → {fit_rms} m");
+    assert!(fit_eq > start_eq, "the answer did not leave the wrong equilibrium: {start_eq} → {fit_eq}");
 }

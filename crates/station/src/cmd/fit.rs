@@ -13,12 +13,12 @@ use selvedge_core::metrics::psnr;
 use selvedge_core::render::RenderOptions;
 use selvedge_fit::{
     conditioning, fit_deformation, Basis, BasisKind, Conditioning, FitOptions, FitViews, GridBasis, LoadBasis,
-    ModeBasis, ViewSelection,
+    ModeBasis, NetworkBasis, NetworkBasisOptions, ViewSelection, DEFAULT_MECHANICS_WEIGHT,
 };
-use selvedge_physics::{builtin_materials, Sheet};
+use selvedge_physics::{builtin_materials, LoadCase, Sheet, SheetMesh, SheetSolver, DEFAULT_MESH};
 use selvedge_types::load::{LoadSpec, PointLoadSpec};
 use selvedge_types::scene::{DisplacementField, SceneSpec};
-use selvedge_types::MonotonicClock;
+use selvedge_types::{Clock, MonotonicClock};
 use std::path::{Path, PathBuf};
 
 /// `--basis`.
@@ -30,6 +30,9 @@ pub enum BasisArg {
     Modes,
     /// One fingertip contact through the static solver (an equilibrium by construction).
     Load,
+    /// The paper's deformation network, trained from the mechanics for the measured load
+    /// (`--load`), then fitted to the views with its physics loss kept in the objective.
+    Network,
 }
 
 /// Arguments of `selvedge fit-deformation`.
@@ -80,6 +83,16 @@ pub struct FitDeformationArgs {
     /// Weight of the grid basis's bending prior.
     #[arg(long, default_value_t = 1e-4)]
     pub prior: f64,
+    /// With `--basis network`: the load the station measured (load.toml), which the
+    /// network's physics loss balances.
+    #[arg(long, value_name = "load.toml")]
+    pub load: Option<PathBuf>,
+    /// With `--basis network`: Adam steps of mechanics-only training before the joint fit.
+    #[arg(long, default_value_t = NetworkBasisOptions::default().pretrain_steps)]
+    pub pretrain_steps: usize,
+    /// With `--basis network`: weight of the physics loss against the photometric one.
+    #[arg(long, default_value_t = DEFAULT_MECHANICS_WEIGHT)]
+    pub mechanics_weight: f64,
     /// Contact radius of `--basis load`, metres (a fingertip).
     #[arg(long, default_value_t = 0.01)]
     pub contact_radius: f64,
@@ -122,6 +135,31 @@ pub struct TruthScore {
     pub peak_relative_error: f64,
     /// Distance between the peaks, metres.
     pub peak_distance_m: f64,
+}
+
+/// What `--basis network` did besides the fit: its mechanics-only start, and how far
+/// the answer is from the measured load's equilibrium.
+#[derive(Debug, serde::Serialize)]
+pub struct NetworkFit {
+    /// Mechanics-only training steps before the joint fit.
+    pub pretrain_steps: usize,
+    /// ... and their seconds.
+    pub pretrain_seconds: f64,
+    /// The physics loss (the network's training loss) at the start of the joint fit ...
+    pub physics_loss_start: f64,
+    /// ... and at its end, on the same collocation points.
+    pub physics_loss_final: f64,
+    /// RMS of u_n between the mechanics-only network and the sheet solver's equilibrium
+    /// under the same load, metres.
+    pub start_rms_from_equilibrium_m: f64,
+    /// ... and between the fitted network and that equilibrium.
+    pub rms_from_equilibrium_m: f64,
+    /// RMS of u_n between the mechanics-only network and `--truth`, metres.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start_rms_from_truth_m: Option<f64>,
+    /// RMS of u_n between the solver's equilibrium for the load and `--truth`, metres.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub equilibrium_rms_from_truth_m: Option<f64>,
 }
 
 /// The views of the split the fit did not see.
@@ -167,6 +205,9 @@ pub struct FitSummary {
     /// The split's other views, rendered with the fitted field (and the true one).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub held_out: Option<HeldOut>,
+    /// What the network basis did besides the fit (`--basis network`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub network: Option<NetworkFit>,
     /// How well the views determine the answer (bases of at most 64 parameters).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub conditioning: Option<Conditioning>,
@@ -194,17 +235,41 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
     };
     let background = [1.0f32; 3];
     let views = FitViews::new(&model, &dataset, &selection, background)?;
-    let basis: Box<dyn Basis> = match a.basis {
-        BasisArg::Grid => Box::new(GridBasis::with_components(&sheet, a.prior, a.in_plane)),
-        BasisArg::Modes => Box::new(ModeBasis::new(&sheet, a.modes)?),
+    let clock = MonotonicClock::new();
+    let mut pretrain_seconds = 0.0;
+    let (network, other): (Option<NetworkBasis>, Option<Box<dyn Basis>>) = match a.basis {
+        BasisArg::Grid => (None, Some(Box::new(GridBasis::with_components(&sheet, a.prior, a.in_plane)))),
+        BasisArg::Modes => (None, Some(Box::new(ModeBasis::new(&sheet, a.modes)?))),
         BasisArg::Load => {
             let zero = DisplacementField::zeros(2, 2, sheet.size[0], sheet.size[1])?;
             let at_rest = rest.deform(&zero, "the rest sheet")?;
             let centre = views.change_centre(&at_rest, 0.02).ok_or_else(|| {
                 anyhow!("none of the views' changed pixels sees the sheet: nothing to place a load at")
             })?;
-            Box::new(LoadBasis::new(&sheet, a.contact_radius, centre, 0.005)?)
+            (None, Some(Box::new(LoadBasis::new(&sheet, a.contact_radius, centre, 0.005)?)))
         }
+        BasisArg::Network => {
+            let path = a.load.as_ref().ok_or_else(|| {
+                anyhow!("--basis network needs --load LOAD.toml: the touch the network's physics loss balances")
+            })?;
+            let load = LoadCase::from_spec(&LoadSpec::load(path)?);
+            let options = NetworkBasisOptions {
+                pretrain_steps: a.pretrain_steps,
+                mechanics_weight: a.mechanics_weight,
+                seed: a.seed,
+                ..NetworkBasisOptions::default()
+            };
+            let started = clock.now();
+            let basis = NetworkBasis::new(&sheet, load, &options)
+                .with_context(|| format!("training the deformation network for {}", path.display()))?;
+            pretrain_seconds = clock.now().seconds_since(started);
+            (Some(basis), None)
+        }
+    };
+    let basis: &dyn Basis = match (&network, &other) {
+        (Some(n), _) => n,
+        (None, Some(b)) => b.as_ref(),
+        (None, None) => bail!("no basis was made"),
     };
     let options = FitOptions {
         iterations: a.iterations,
@@ -224,8 +289,7 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
         );
         b
     };
-    let clock = MonotonicClock::new();
-    let outcome = fit_deformation(&clock, &model, &rest, &views, basis.as_ref(), &options, |p| {
+    let outcome = fit_deformation(&clock, &model, &rest, &views, basis, &options, |p| {
         bar.set_position(p.iteration as u64);
         bar.set_message(format!("loss {:.6}", p.loss));
     })?;
@@ -270,10 +334,19 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
         None => None,
     };
     let conditioning = if outcome.params.len() <= 64 {
-        Some(conditioning(&model, &rest, &views, basis.as_ref(), &outcome, 8192, a.seed)?)
+        Some(conditioning(&model, &rest, &views, basis, &outcome, 8192, a.seed)?)
     } else {
         None
     };
+    let network = match &network {
+        Some(n) => {
+            Some(network_report(n, &sheet, &outcome.params, a.pretrain_steps, pretrain_seconds, true_field.as_ref())?)
+        }
+        None => None,
+    };
+    if a.load.is_some() && a.basis != BasisArg::Network {
+        eprintln!("warning: --load applies to --basis network only (--basis load fits the load)");
+    }
     if a.in_plane && a.basis != BasisArg::Grid {
         eprintln!("warning: --in-plane applies to --basis grid only; the {} basis fits u_n", basis.kind().name());
     }
@@ -290,6 +363,7 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
         out: a.out.clone(),
         load,
         held_out: held_out_score,
+        network,
         conditioning,
         truth,
     };
@@ -322,6 +396,17 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
                 h.views, h.psnr_db_fitted, h.psnr_db_at_rest
             );
         }
+        if let Some(n) = &summary.network {
+            eprintln!(
+                "  network: {} mechanics-only steps ({:.1} s); physics loss {:.3e} → {:.3e}; u_n from the load's equilibrium {:.2} → {:.2} mm RMS",
+                n.pretrain_steps,
+                n.pretrain_seconds,
+                n.physics_loss_start,
+                n.physics_loss_final,
+                1e3 * n.start_rms_from_equilibrium_m,
+                1e3 * n.rms_from_equilibrium_m
+            );
+        }
         if let Some(c) = &summary.conditioning {
             let verdict = match &c.reason {
                 None => "the views determine the answer".to_string(),
@@ -345,6 +430,32 @@ pub fn run(a: FitDeformationArgs) -> Result<FitSummary> {
         }
     }
     Ok(summary)
+}
+
+/// The network basis's start and answer against the solver's equilibrium for its load
+/// (and against the truth, when known).
+fn network_report(
+    basis: &NetworkBasis,
+    sheet: &Sheet,
+    fitted: &[f64],
+    pretrain_steps: usize,
+    pretrain_seconds: f64,
+    truth: Option<&DisplacementField>,
+) -> Result<NetworkFit> {
+    let start = basis.field(&basis.initial())?;
+    let end = basis.field(fitted)?;
+    let solver = SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(DEFAULT_MESH, sheet.size))?;
+    let equilibrium = solver.solve(basis.load())?.to_field([start.nx(), start.ny()])?;
+    Ok(NetworkFit {
+        pretrain_steps,
+        pretrain_seconds,
+        physics_loss_start: basis.physics_loss(&basis.initial()).total(),
+        physics_loss_final: basis.physics_loss(fitted).total(),
+        start_rms_from_equilibrium_m: rms_u_n(&start, &equilibrium)?,
+        rms_from_equilibrium_m: rms_u_n(&end, &equilibrium)?,
+        start_rms_from_truth_m: truth.map(|t| rms_u_n(&start, t)).transpose()?,
+        equilibrium_rms_from_truth_m: truth.map(|t| rms_u_n(&equilibrium, t)).transpose()?,
+    })
 }
 
 fn write_load(path: &Path, load: &FittedLoad) -> Result<()> {
@@ -441,4 +552,9 @@ fn score_against(fitted: &DisplacementField, truth: &DisplacementField) -> Resul
         peak_relative_error: if tp > 0.0 { (fp - tp).abs() / tp } else { f64::NAN },
         peak_distance_m: ((fp_at[0] - tp_at[0]).powi(2) + (fp_at[1] - tp_at[1]).powi(2)).sqrt(),
     })
+}
+
+/// RMS of u_n between two fields over the sheet.
+fn rms_u_n(a: &DisplacementField, b: &DisplacementField) -> Result<f64> {
+    Ok(score_against(a, b)?.rms_u_n_m)
 }
