@@ -194,6 +194,38 @@ pub fn fit_deformation_from(
     Ok(FitOutcome { params, field, loss_at_rest, loss_initial, loss_final, trace, iterations: it, seconds: elapsed() })
 }
 
+/// Fits one field per instant of a sequence (`instants[k]`: that instant's views), each
+/// started from the previous instant's answer, since a ringing sheet moves little between
+/// frames, or from rest where that explains the views better (a fast mode can carry the
+/// sheet far between frames); the first starts from rest and gets four times the steps.
+/// `progress(k, p)` reports instant k's descent.
+#[allow(clippy::too_many_arguments)]
+pub fn fit_instants(
+    clock: &dyn Clock,
+    model: &selvedge_core::model::NerfModel,
+    rest: &selvedge_core::deform::RestSheet,
+    instants: &[crate::FitViews],
+    basis: &dyn crate::Basis,
+    options: &crate::FitOptions,
+    mut progress: impl FnMut(usize, crate::FitProgress),
+) -> Result<Vec<crate::FitOutcome>, FitError> {
+    let mut out: Vec<crate::FitOutcome> = Vec::with_capacity(instants.len());
+    for (k, views) in instants.iter().enumerate() {
+        let mut start = basis.initial();
+        if let Some(prev) = out.last() {
+            let at = |p: &[f64]| photometric_loss(model, rest, views, basis, p, options.report_pixels);
+            if at(&prev.params)? < at(&start)? {
+                start = prev.params.clone();
+            }
+        }
+        let cold = crate::FitOptions { iterations: 4 * options.iterations, ..*options };
+        let opts = if k == 0 { &cold } else { options };
+        let o = fit_deformation_from(clock, model, rest, views, basis, start, opts, |p| progress(k, p))?;
+        out.push(o);
+    }
+    Ok(out)
+}
+
 /// How well the views determine a fit's parameters, from the curvature of the loss at the
 /// answer: H by differences of the analytic gradient on a fixed batch (each column one
 /// more gradient), scaled by the basis's step sizes D so that parameters of different

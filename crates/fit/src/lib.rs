@@ -28,8 +28,11 @@ pub mod network;
 pub mod views;
 
 pub use basis::{Basis, BasisKind, GridBasis, LoadBasis, ModeBasis};
-pub use fit::{conditioning, fit_deformation, fit_deformation_from, Conditioning, FitOptions, FitOutcome, FitProgress};
-pub use material::{fit_instants, identify_material, Estimate, MaterialFit, MaterialFitOptions, MotionObservation};
+pub use fit::{
+    conditioning, fit_deformation, fit_deformation_from, fit_instants, Conditioning, FitOptions, FitOutcome,
+    FitProgress,
+};
+pub use material::{identify_material, Estimate, MaterialFit, MaterialFitOptions, MotionObservation};
 pub use network::{NetworkBasis, NetworkBasisOptions, DEFAULT_MECHANICS_WEIGHT};
 pub use views::{FitViews, ViewSelection};
 
