@@ -3,44 +3,17 @@
 //! as 8-bit images; each instant's field fitted to its views, then the bending rigidity
 //! and damping identified from the fields.
 
+mod common;
+use common::{observe, slab_physics_sheet, views_of};
+
 use glam::Vec3;
 use selvedge_core::analytic::{slab_model, slab_sheet, SLAB_Z};
 use selvedge_core::deform::RestSheet;
-use selvedge_core::model::NerfModel;
-use selvedge_core::render::RenderOptions;
-use selvedge_core::rgba::RgbaImage;
-use selvedge_fit::{
-    fit_instants, identify_material, FitOptions, FitViews, GridBasis, MaterialFitOptions, MotionObservation,
-};
-use selvedge_physics::{
-    LoadCase, Material, PointLoad, Prestress, Sheet, SheetMesh, SheetSolver, Simulation, SimulationConfig,
-};
+use selvedge_fit::{fit_instants, identify_material, FitOptions, GridBasis, MaterialFitOptions, MotionObservation};
+use selvedge_physics::{LoadCase, PointLoad, SheetMesh, SheetSolver, Simulation, SimulationConfig};
 use selvedge_types::camera::Camera;
-use selvedge_types::materials::MaterialValues;
-use selvedge_types::scene::{BoundarySpec, DisplacementField, EdgeCondition};
+use selvedge_types::scene::DisplacementField;
 use selvedge_types::MonotonicClock;
-
-/// The slab's sheet as a stiff board-like fabric, pinned all round under light tension,
-/// so that bending holds a good share of its low modes.
-fn physics_sheet(d: f64, zeta: f64) -> Sheet {
-    let spec = slab_sheet();
-    let material = Material::new(MaterialValues {
-        young_modulus_pa: 5e6,
-        poisson_ratio: 0.3,
-        areal_density_kg_m2: 0.2,
-        thickness_m: 5e-4,
-        bending_rigidity_n_m: Some(d),
-        damping_ratio: zeta,
-    })
-    .unwrap_or_else(|e| panic!("{e}"));
-    let p = EdgeCondition::Pinned;
-    Sheet {
-        size: [spec.width_m, spec.height_m],
-        boundary: BoundarySpec { s_min: p, s_max: p, t_min: p, t_max: p },
-        material,
-        prestress: Prestress::uniform([2.0, 2.0]),
-    }
-}
 
 fn cameras() -> Vec<Camera> {
     (0..3)
@@ -52,21 +25,12 @@ fn cameras() -> Vec<Camera> {
         .collect()
 }
 
-fn observe(model: &NerfModel, rest: &RestSheet, u: &DisplacementField, cams: &[Camera]) -> Vec<RgbaImage> {
-    let map = rest.deform(u, "truth").unwrap_or_else(|e| panic!("{e}"));
-    let sampler = model.deformed_sampler(&map);
-    cams.iter()
-        .map(|c| {
-            let v = model.render_deformed(c, &sampler, &RenderOptions::default()).view;
-            RgbaImage::from_rgba_f32(v.width, v.height, &v.rgba).unwrap_or_else(|e| panic!("{e}"))
-        })
-        .collect()
-}
-
 #[test]
 fn rigidity_and_damping_are_identified_from_views_of_a_released_press() {
     let (d_true, zeta_true) = (0.02, 0.06);
-    let truth = physics_sheet(d_true, zeta_true);
+    // A stiff board-like fabric under light tension, so that bending holds a good share
+    // of its low modes.
+    let truth = slab_physics_sheet(Some(d_true), zeta_true, 2.0);
     let mesh = SheetMesh::with_long_side(8, truth.size);
     let solver = SheetSolver::new(truth.clone(), mesh).unwrap_or_else(|e| panic!("{e}"));
     let mut sim = Simulation::new(&solver, &SimulationConfig { modes: 12, ..Default::default() })
@@ -84,12 +48,7 @@ fn rigidity_and_damping_are_identified_from_views_of_a_released_press() {
         }
         let u = sim.displacement().unwrap_or_else(|e| panic!("{e}")).clone();
         let images = observe(&model, &rest, &u, &cams);
-        let views = FitViews::from_images(
-            &model,
-            cams.iter().zip(&images).enumerate().map(|(v, (c, im))| (format!("t{k}v{v}"), *c, im)),
-            [1.0; 3],
-        )
-        .unwrap_or_else(|e| panic!("{e}"));
+        let views = views_of(&model, &cams, &images, &format!("t{k}"));
         times_s.push(sim.time_s());
         true_fields.push(u);
         instants.push(views);
@@ -103,7 +62,7 @@ fn rigidity_and_damping_are_identified_from_views_of_a_released_press() {
         fit_instants(&clock, &model, &rest, &instants, &basis, &options, |_, _| {}).unwrap_or_else(|e| panic!("{e}"));
     let fields: Vec<DisplacementField> = fitted.into_iter().map(|o| o.field).collect();
     // The scene's guess: 3× too stiff, damping a third of the truth.
-    let guess = physics_sheet(3.0 * d_true, zeta_true / 3.0);
+    let guess = slab_physics_sheet(Some(3.0 * d_true), zeta_true / 3.0, 2.0);
     let opts = MaterialFitOptions { modes: 12, mesh: 8, ..Default::default() };
     let from_views = identify_material(&clock, &guess, &MotionObservation { times_s: times_s.clone(), fields }, &opts)
         .unwrap_or_else(|e| panic!("{e}"));

@@ -1,44 +1,23 @@
 //! Fits on the analytic slab model (no training): views of it pressed by a known contact
 //! (8-bit images, as photographs are), then the press recovered from them by each basis.
 
+mod common;
+use common::{observe, slab_physics_sheet, views_of};
+
 use glam::Vec3;
 use selvedge_core::analytic::{slab_model, slab_sheet, SLAB_Z};
 use selvedge_core::deform::RestSheet;
 use selvedge_core::model::NerfModel;
-use selvedge_core::render::RenderOptions;
-use selvedge_core::rgba::RgbaImage;
 use selvedge_fit::{
-    conditioning, fit_deformation, Basis, FitOptions, FitViews, GridBasis, LoadBasis, ModeBasis, NetworkBasis,
+    conditioning, fit_deformation, Basis, FitOptions, GridBasis, LoadBasis, ModeBasis, NetworkBasis,
     NetworkBasisOptions,
 };
 use selvedge_physics::loads::PointLoad;
 use selvedge_physics::LoadCase;
-use selvedge_physics::{Material, Prestress, Sheet};
+use selvedge_physics::Sheet;
 use selvedge_types::camera::Camera;
-use selvedge_types::materials::MaterialValues;
-use selvedge_types::scene::{BoundarySpec, DisplacementField, EdgeCondition};
+use selvedge_types::scene::DisplacementField;
 use selvedge_types::MonotonicClock;
-
-/// The slab's sheet as an elastic sheet: pinned all round, tensioned, cotton-like.
-fn physics_sheet() -> Sheet {
-    let spec = slab_sheet();
-    let material = Material::new(MaterialValues {
-        young_modulus_pa: 5e6,
-        poisson_ratio: 0.3,
-        areal_density_kg_m2: 0.2,
-        thickness_m: 5e-4,
-        bending_rigidity_n_m: None,
-        damping_ratio: 0.02,
-    })
-    .unwrap_or_else(|e| panic!("{e}"));
-    let p = EdgeCondition::Pinned;
-    Sheet {
-        size: [spec.width_m, spec.height_m],
-        boundary: BoundarySpec { s_min: p, s_max: p, t_min: p, t_max: p },
-        material,
-        prestress: Prestress::uniform([20.0, 20.0]),
-    }
-}
 
 fn cameras() -> Vec<Camera> {
     (0..8)
@@ -46,18 +25,6 @@ fn cameras() -> Vec<Camera> {
             let (angle, tilt) = (k as f32 * 0.8, 0.2 + 0.35 * (k % 3) as f32);
             let eye = Vec3::new(1.5 * tilt.sin() * angle.cos(), 1.5 * tilt.sin() * angle.sin(), 1.5 * tilt.cos());
             Camera::look_at(eye, Vec3::new(0.0, 0.0, SLAB_Z), Vec3::Y, 0.75, 56, 56)
-        })
-        .collect()
-}
-
-/// The model's views of its sheet deformed by `u`, as 8-bit images.
-fn observe(model: &NerfModel, rest: &RestSheet, u: &DisplacementField, cams: &[Camera]) -> Vec<RgbaImage> {
-    let map = rest.deform(u, "truth").unwrap_or_else(|e| panic!("{e}"));
-    let sampler = model.deformed_sampler(&map);
-    cams.iter()
-        .map(|c| {
-            let v = model.render_deformed(c, &sampler, &RenderOptions::default()).view;
-            RgbaImage::from_rgba_f32(v.width, v.height, &v.rgba).unwrap_or_else(|e| panic!("{e}"))
         })
         .collect()
 }
@@ -71,7 +38,7 @@ fn rms_u_n(a: &DisplacementField, b: &DisplacementField) -> f64 {
 fn a_press_is_recovered_from_views_by_the_load_grid_and_mode_bases() {
     let model = slab_model();
     let rest = RestSheet::new(&slab_sheet(), None).unwrap_or_else(|e| panic!("{e}"));
-    let sheet = physics_sheet();
+    let sheet = slab_physics_sheet(None, 0.02, 20.0);
     // The truth: a fingertip at (0.72, 0.43) pressing 4 cm deep.
     let probe = LoadBasis::new(&sheet, 0.01, [0.72, 0.43], 0.04).unwrap_or_else(|e| panic!("{e}"));
     let truth_params = probe.initial();
@@ -80,12 +47,7 @@ fn a_press_is_recovered_from_views_by_the_load_grid_and_mode_bases() {
     assert!((peak - 0.04).abs() < 0.01, "the truth presses {peak} m");
     let cams = cameras();
     let images = observe(&model, &rest, &truth, &cams);
-    let views = FitViews::from_images(
-        &model,
-        cams.iter().zip(&images).enumerate().map(|(k, (c, im))| (format!("v{k}"), *c, im)),
-        [1.0; 3],
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let views = views_of(&model, &cams, &images, "");
     assert!(views.rest_difference() > 0.003, "the press does not show: {}", views.rest_difference());
     let zero = DisplacementField::zeros(2, 2, sheet.size[0], sheet.size[1]).unwrap_or_else(|e| panic!("{e}"));
     let at_rest = rest.deform(&zero, "rest").unwrap_or_else(|e| panic!("{e}"));
@@ -146,7 +108,7 @@ fn zero_like(f: &DisplacementField) -> DisplacementField {
 fn a_press_seen_edge_on_is_still_found() {
     let model = slab_model();
     let rest = RestSheet::new(&slab_sheet(), None).unwrap_or_else(|e| panic!("{e}"));
-    let sheet = physics_sheet();
+    let sheet = slab_physics_sheet(None, 0.02, 20.0);
     let cams: Vec<Camera> = (0..4)
         .map(|k| {
             let a = k as f32 * std::f32::consts::FRAC_PI_2 + 0.3;
@@ -171,7 +133,7 @@ fn a_press_seen_edge_on_is_still_found() {
 fn views_without_a_press_give_no_confident_load() {
     let model = slab_model();
     let rest = RestSheet::new(&slab_sheet(), None).unwrap_or_else(|e| panic!("{e}"));
-    let sheet = physics_sheet();
+    let sheet = slab_physics_sheet(None, 0.02, 20.0);
     let still = DisplacementField::zeros(2, 2, sheet.size[0], sheet.size[1]).unwrap_or_else(|e| panic!("{e}"));
     let (fit, c) = fit_load(&model, &rest, &sheet, &cameras()[..4], &still);
     eprintln!("no press: {:?}, loss at rest {:.3e}, final {:.3e}, {c:?}", fit.params, fit.loss_at_rest, fit.loss_final);
@@ -188,12 +150,7 @@ fn fit_load(
     truth: &DisplacementField,
 ) -> (selvedge_fit::FitOutcome, selvedge_fit::Conditioning) {
     let images = observe(model, rest, truth, cams);
-    let views = FitViews::from_images(
-        model,
-        cams.iter().zip(&images).enumerate().map(|(k, (c, im))| (format!("v{k}"), *c, im)),
-        [1.0; 3],
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let views = views_of(model, cams, &images, "");
     let zero = DisplacementField::zeros(2, 2, sheet.size[0], sheet.size[1]).unwrap_or_else(|e| panic!("{e}"));
     let at_rest = rest.deform(&zero, "rest").unwrap_or_else(|e| panic!("{e}"));
     let centre = views.change_centre(&at_rest, 0.02).unwrap_or([0.6, 0.5]);
@@ -214,18 +171,13 @@ fn fit_load(
 fn the_network_fitted_jointly_corrects_a_load_that_reads_low() {
     let model = slab_model();
     let rest = RestSheet::new(&slab_sheet(), None).unwrap_or_else(|e| panic!("{e}"));
-    let sheet = physics_sheet();
+    let sheet = slab_physics_sheet(None, 0.02, 20.0);
     let probe = LoadBasis::new(&sheet, 0.01, [0.72, 0.43], 0.04).unwrap_or_else(|e| panic!("{e}"));
     let truth_params = probe.initial();
     let truth = probe.field(&truth_params).unwrap_or_else(|e| panic!("{e}"));
     let cams = cameras();
     let images = observe(&model, &rest, &truth, &cams);
-    let views = FitViews::from_images(
-        &model,
-        cams.iter().zip(&images).enumerate().map(|(k, (c, im))| (format!("v{k}"), *c, im)),
-        [1.0; 3],
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let views = views_of(&model, &cams, &images, "");
     let measured = LoadCase {
         points: vec![PointLoad { at: [0.72, 0.43], force: [0.0, 0.0, 0.7 * truth_params[2]], radius: 0.01 }],
         ..Default::default()
