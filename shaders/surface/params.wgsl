@@ -40,15 +40,26 @@ struct SurfaceParams {
     _pad1: u32,
     // A lit bake's SH2 lighting, rgb per coefficient (w unused).
     lighting: array<vec4<f32>, 9>,
+    // The sheet's in-plane axes (world; the canonical frame's), the longest parallax
+    // step (metres) and the floor of |d_c·n̂| in it.
+    s_axis: vec3<f32>,
+    parallax_limit: f32,
+    t_axis: vec3<f32>,
+    parallax_min_cos: f32,
+    // What `fs_display` composites the sheet over.
+    background: vec3<f32>,
+    _pad5: f32,
 }
 
 @group(0) @binding(0) var<uniform> surface: SurfaceParams;
 // The texels: layer k holds SH coefficient k's rgb per node (texel (i, j) is node (i, j)),
 // layer 0's alpha the optical depth τ; half floats, sampled bilinearly by `texel_sampler`
-// (the CPU reference's bilinear interpolation). The heights are in the mesh's rest
-// positions.
+// (the CPU reference's bilinear interpolation). The mesh's nodes carry their own heights;
+// `heights` holds every texel's, for the parallax step.
 @group(0) @binding(1) var texels: texture_2d_array<f32>;
 @group(0) @binding(4) var texel_sampler: sampler;
+// The baked height per texel node (half floats, bilinear): where the parallax step goes.
+@group(0) @binding(5) var heights: texture_2d<f32>;
 // The rest offset and the displacement (render/deform.wgsl reads these by name).
 @group(0) @binding(2) var<uniform> deform: DeformParams;
 @group(0) @binding(3) var<storage, read> field_nodes: array<vec4<f32>>;

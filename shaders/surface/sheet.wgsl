@@ -3,6 +3,11 @@
 // the fragment's material point). Part of the surface shader; see
 // surface/params.wgsl.
 
+// Whether this pipeline draws a deformed sheet (the renderer builds one of each): a
+// pipeline constant, so the sheet at rest runs none of the deformation's code — a
+// software rasteriser would otherwise run both sides of every branch.
+override DEFORMED: bool = true;
+
 // Texture coordinates of material point (s, t): node i's texel centre is (i + ½) / nu,
 // clamped to the first and last nodes as grid.rs clamps.
 fn texel_uv(s: f32, t: f32) -> vec2<f32> {
@@ -17,6 +22,8 @@ struct VertexIn {
     @location(0) rest_world: vec3<f32>,
     @location(1) material: vec2<f32>,
     @location(2) n_rest: vec3<f32>,
+    // The node's height along the sheet normal.
+    @location(3) height: f32,
 }
 
 // The node moved by the displacement, with its frame (the rotation R of F by columns and
@@ -32,6 +39,8 @@ struct VertexOut {
     @location(6) r2: vec3<f32>,
     // 1 where F ≠ I at the node (interpolated: > 0 where some node of the triangle moved).
     @location(7) moved: f32,
+    // The mesh's height along the sheet normal.
+    @location(8) height: f32,
 }
 
 @vertex
@@ -41,7 +50,7 @@ fn vs_main(v: VertexIn) -> VertexOut {
     var r = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
     var n_now = v.n_rest;
     var moved = 0.0;
-    if surface.deformed == 1u {
+    if DEFORMED && surface.deformed == 1u {
         // SheetDeformation::world_from_material: the rest point moved by u(s, t).
         world += deform.axes * sample_field(deform.u_grid, v.material.x, v.material.y).value;
         let g = gradient_at(v.material.x, v.material.y);
@@ -60,6 +69,7 @@ fn vs_main(v: VertexIn) -> VertexOut {
     out.r1 = r[1];
     out.r2 = r[2];
     out.moved = moved;
+    out.height = v.height;
     return out;
 }
 
@@ -91,6 +101,21 @@ fn gradient_at(s: f32, t: f32) -> Gradient {
     }
     let f_sheet = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0) + du_da, vec3<f32>(0.0, 1.0, 0.0) + du_db, vec3<f32>(0.0, 0.0, 1.0));
     return Gradient(deform.axes * f_sheet * transpose(deform.axes), true);
+}
+
+// One parallax step from the mesh (at `mesh_height`) to the baked height along the
+// canonical view direction `dir_c` (sheet.rs BakedSheet::parallax): the material point
+// the ray meets the bake at.
+fn parallax(s: f32, t: f32, dir_c: vec3<f32>, mesh_height: f32) -> vec2<f32> {
+    let dn = dot(dir_c, surface.normal);
+    let h = textureSampleLevel(heights, texel_sampler, texel_uv(s, t), 0.0).x;
+    let step = (h - mesh_height) * sign(dn) / max(abs(dn), surface.parallax_min_cos);
+    var shift = vec2<f32>(dot(dir_c, surface.s_axis), dot(dir_c, surface.t_axis)) * step;
+    let l = length(shift);
+    if l > surface.parallax_limit {
+        shift *= surface.parallax_limit / l;
+    }
+    return vec2<f32>(s, t) + shift;
 }
 
 // Coefficient record `k` at texture coordinates `uv` (rgb; τ in w for k = 0).
@@ -134,22 +159,20 @@ struct FragmentOut {
     @location(1) distance: f32,
 }
 
-@fragment
-fn fs_main(in: VertexOut) -> FragmentOut {
-    let s = in.material.x;
-    let t = in.material.y;
-    let to_point = in.world - surface.eye;
-    let d = normalize(to_point);
+// The straight-alpha colour at the fragment's material point.
+fn shade_fragment(in: VertexOut) -> vec4<f32> {
+    let d = normalize(in.world - surface.eye);
     let n_rest = normalize(in.n_rest);
     var dir_c = d;
     var n_now = n_rest;
-    let moved = in.moved > 0.0;
+    let moved = DEFORMED && in.moved > 0.0;
     if moved {
         dir_c = normalize(transpose(mat3x3<f32>(in.r0, in.r1, in.r2)) * d);
         n_now = normalize(in.n_now);
     }
-    // The texels at (s, t), bilinear.
-    let q = texel_uv(s, t);
+    // The texels where the ray meets the bake, bilinear.
+    let st = parallax(in.material.x, in.material.y, dir_c, in.height);
+    let q = texel_uv(st.x, st.y);
     let tau = coefficient(q, 0u).w;
     var rgb = sh_colour(q, dir_c);
     rgb = clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0));
@@ -158,8 +181,22 @@ fn fs_main(in: VertexOut) -> FragmentOut {
     if surface.lit == 1u && moved {
         rgb = reshade(rgb, n_rest, dir_c, n_now, d);
     }
+    return vec4<f32>(rgb, alpha);
+}
+
+// The reference output: straight alpha and the hit distance, read back exactly.
+@fragment
+fn fs_main(in: VertexOut) -> FragmentOut {
     var out: FragmentOut;
-    out.rgba = vec4<f32>(rgb, alpha);
-    out.distance = length(to_point);
+    out.rgba = shade_fragment(in);
+    out.distance = length(in.world - surface.eye);
     return out;
+}
+
+// The display output: the nearest surface (the depth test keeps it, as the CPU
+// reference keeps its nearest hit) composited over the background, opaque.
+@fragment
+fn fs_display(in: VertexOut) -> @location(0) vec4<f32> {
+    let c = shade_fragment(in);
+    return vec4<f32>(mix(surface.background, c.xyz, c.w), 1.0);
 }

@@ -4,7 +4,10 @@
 //! pinch zoom and a deforming press (the field rewritten in place every frame). Prints
 //! Markdown.
 //!
-//! Usage: surface_bench MODEL SHEET DATA FIELD.csv [FRAMES] [SIZES, e.g. 256,512,1024]
+//! Usage: surface_bench MODEL SHEET DATA FIELD.csv [FRAMES] [SIZES, e.g. 256,512,1024] [MESH]
+//!
+//! MESH: `relief` (default, [`MeshLayout::for_sheet`]) or `uniform:N` (N evenly spread
+//! lines per axis, the earlier mesh), to compare the two.
 
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
@@ -12,8 +15,8 @@ use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::psnr;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::{RenderOptions, RenderedView};
-use selvedge_display::gpu::{GpuBakedSheet, GpuContext, GpuDeformation, GpuSurfaceRenderer};
-use selvedge_surface::{file, render_mesh, BakedSheet, SheetMesh, SurfaceOptions};
+use selvedge_display::gpu::{GpuBakedSheet, GpuContext, GpuDeformation, GpuSurfaceRenderer, SurfaceOutput};
+use selvedge_surface::{file, render_mesh, BakedSheet, MeshLayout, SheetMesh, SurfaceOptions};
 use selvedge_types::camera::Camera;
 use selvedge_types::scene::DisplacementField;
 use selvedge_types::{Clock, MonotonicClock};
@@ -88,6 +91,21 @@ struct Row {
     gpu_read: (f64, f64),
     nerf: Option<(f64, f64)>,
     agreement: f64,
+    display_agreement: f64,
+}
+
+/// The GPU's parts: the device, the reference and display pipelines, the sheet.
+struct Gpu<'a> {
+    ctx: &'a GpuContext,
+    reference: &'a GpuSurfaceRenderer,
+    display: &'a GpuSurfaceRenderer,
+    sheet: &'a GpuBakedSheet,
+    layout: &'a MeshLayout,
+}
+
+/// A CPU view over white, 8-bit RGB (what the display target shows).
+fn rgb8_over_white(v: &RenderedView) -> Vec<f32> {
+    over_white(v).iter().map(|c| (c.clamp(0.0, 1.0) * 255.0).round() / 255.0).collect()
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -100,9 +118,9 @@ fn measure(
     field: &DisplacementField,
     model: &NerfModel,
     rest: &RestSheet,
-    gpu: (&GpuContext, &GpuSurfaceRenderer, &GpuBakedSheet),
+    gpu: &Gpu<'_>,
 ) -> Row {
-    let (ctx, renderer, sheet) = gpu;
+    let (ctx, sheet) = (gpu.ctx, gpu.sheet);
     let clock = MonotonicClock::new();
     let sheet_spec = baked.rest.sheet();
     let centre = baked.rest.world_from_material(0.5 * sheet_spec.width_m, 0.5 * sheet_spec.height_m, 0.0).as_vec3();
@@ -112,37 +130,47 @@ fn measure(
     let opts = SurfaceOptions::default();
     // CPU: a frame is the mesh (rebuilt when the sheet moves) and the render.
     let (mut cpu_ms, mut cpu_views) = (Vec::new(), Vec::new());
-    let still_mesh = SheetMesh::new(baked, None);
+    let layout = gpu.layout;
+    let still_mesh = SheetMesh::new(baked, layout, None);
     for (cam, u) in cams.iter().zip(&fields) {
         let t0 = clock.now();
         let map = deformed.then(|| baked.rest.deform(u, "press").unwrap_or_else(|e| panic!("{e}")));
         let v = match &map {
-            Some(m) => render_mesh(baked, &SheetMesh::new(baked, Some(m)), cam, &opts),
+            Some(m) => render_mesh(baked, &SheetMesh::new(baked, layout, Some(m)), cam, &opts),
             None => render_mesh(baked, &still_mesh, cam, &opts),
         };
         cpu_ms.push(clock.now().seconds_since(t0) * 1e3);
         cpu_views.push(v);
     }
-    // GPU: the deformation rewritten in place, the view drawn into a reused target; timed
-    // to the GPU's finish (what a window presents), and again with the readback.
-    let target = renderer.target(ctx, base.width, base.height).unwrap_or_else(|e| panic!("{e}"));
+    // GPU: the deformation rewritten in place, the view drawn into a reused 8-bit display
+    // target over white, timed to the GPU's finish (what a window presents); then the
+    // reference pipeline's f32 view with its readback.
+    let display = gpu.display.target(ctx, base.width, base.height).unwrap_or_else(|e| panic!("{e}"));
+    let reference = gpu.reference.target(ctx, base.width, base.height).unwrap_or_else(|e| panic!("{e}"));
     let mut def = GpuDeformation::of_sheet(ctx, &baked.rest, None).unwrap_or_else(|e| panic!("{e}"));
-    renderer.draw(ctx, sheet, &def, &target, &cams[0]).unwrap_or_else(|e| panic!("{e}"));
+    gpu.display.draw(ctx, sheet, &def, &display, &cams[0]).unwrap_or_else(|e| panic!("{e}"));
+    gpu.reference.draw(ctx, sheet, &def, &reference, &cams[0]).unwrap_or_else(|e| panic!("{e}"));
     ctx.wait().unwrap_or_else(|e| panic!("{e}"));
     let (mut draw_ms, mut read_ms) = (Vec::new(), Vec::new());
-    let mut agreement = f64::INFINITY;
+    let (mut agreement, mut display_agreement) = (f64::INFINITY, f64::INFINITY);
     for ((cam, u), cpu) in cams.iter().zip(&fields).zip(&cpu_views) {
         let t0 = clock.now();
         if deformed {
             let m = baked.rest.deform(u, "press").unwrap_or_else(|e| panic!("{e}"));
             def.update_sheet(ctx, &baked.rest, Some(&m)).unwrap_or_else(|e| panic!("{e}"));
         }
-        renderer.draw(ctx, sheet, &def, &target, cam).unwrap_or_else(|e| panic!("{e}"));
+        gpu.display.draw(ctx, sheet, &def, &display, cam).unwrap_or_else(|e| panic!("{e}"));
         ctx.wait().unwrap_or_else(|e| panic!("{e}"));
         draw_ms.push(clock.now().seconds_since(t0) * 1e3);
-        let v = target.read(ctx).unwrap_or_else(|e| panic!("{e}"));
-        read_ms.push(clock.now().seconds_since(t0) * 1e3);
+        let t1 = clock.now();
+        gpu.reference.draw(ctx, sheet, &def, &reference, cam).unwrap_or_else(|e| panic!("{e}"));
+        let v = reference.read(ctx).unwrap_or_else(|e| panic!("{e}"));
+        read_ms.push(clock.now().seconds_since(t1) * 1e3);
         agreement = agreement.min(psnr(&over_white(&v), &over_white(cpu)).unwrap_or(f64::NAN));
+        let shown = display.read_rgba8(ctx).unwrap_or_else(|e| panic!("{e}"));
+        let shown: Vec<f32> =
+            shown.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]].map(|c| f32::from(c) / 255.0)).collect();
+        display_agreement = display_agreement.min(psnr(&shown, &rgb8_over_white(cpu)).unwrap_or(f64::NAN));
     }
     // The NeRF path on the same frames (the first `nerf_frames`).
     let nerf = (nerf_frames > 0).then(|| {
@@ -160,7 +188,14 @@ fn measure(
         }
         stats(&ms)
     });
-    Row { cpu: stats(&cpu_ms), gpu_draw: stats(&draw_ms), gpu_read: stats(&read_ms), nerf, agreement }
+    Row {
+        cpu: stats(&cpu_ms),
+        gpu_draw: stats(&draw_ms),
+        gpu_read: stats(&read_ms),
+        nerf,
+        agreement,
+        display_agreement,
+    }
 }
 
 fn main() {
@@ -180,24 +215,41 @@ fn main() {
     let (_, rest) = RestSheet::from_scene_file(&data.join("scene.toml")).unwrap_or_else(|e| panic!("{e}"));
     let (rest, _) = model.fit_band(&rest);
     let ctx = GpuContext::new().unwrap_or_else(|e| panic!("{e}"));
-    let renderer = GpuSurfaceRenderer::new(&ctx).unwrap_or_else(|e| panic!("{e}"));
+    let reference = GpuSurfaceRenderer::new(&ctx).unwrap_or_else(|e| panic!("{e}"));
+    let output = SurfaceOutput::Display { format: wgpu::TextureFormat::Rgba8Unorm, background: [1.0; 3] };
+    let display = GpuSurfaceRenderer::with_output(&ctx, output).unwrap_or_else(|e| panic!("{e}"));
     let clock = MonotonicClock::new();
     let t0 = clock.now();
-    let sheet = GpuBakedSheet::upload(&ctx, &baked).unwrap_or_else(|e| panic!("{e}"));
+    let layout = match args.get(7).map(String::as_str) {
+        None | Some("relief") => MeshLayout::for_sheet(&baked, Some([field.nx(), field.ny()])),
+        Some(m) => match m.strip_prefix("uniform:").and_then(|n| n.parse().ok()) {
+            Some(n) => MeshLayout::uniform(&baked, n, n),
+            None => {
+                eprintln!("MESH is relief or uniform:N, not {m:?}");
+                std::process::exit(2);
+            }
+        },
+    };
+    let sheet = GpuBakedSheet::upload(&ctx, &baked, &layout).unwrap_or_else(|e| panic!("{e}"));
     let upload_ms = clock.now().seconds_since(t0) * 1e3;
+    let gpu = Gpu { ctx: &ctx, reference: &reference, display: &display, sheet: &sheet, layout: &layout };
+    let (nx, ny) = layout.size();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     println!("### Surface renderer frame times (ms, mean ± std over {frames} frames; FPS in brackets)\n");
     println!(
         "CPU: the reference renderer, rayon on {threads} threads (the mesh rebuilt per frame when it moves). \
-         GPU: {} — *draw* is the frame to a texture up to the GPU's finish (what a window presents), \
-         *+ readback* adds copying it to the host. NeRF: the CPU reference renderer on the first \
-         frames of the same motion. Texels {}×{}, SH degree {}, sheet upload {upload_ms:.0} ms (once).\n",
+         GPU: {} — *display* is the frame drawn into an 8-bit image over the background up to the \
+         GPU's finish (what a window presents), *reference + readback* the f32 straight-alpha view \
+         and hit distances copied to the host (what tests and picking read). NeRF: the CPU reference \
+         renderer on the first frames of the same motion. Texels {}×{}, SH degree {}, mesh {nx}×{ny} \
+         nodes ({} triangles), sheet upload {upload_ms:.0} ms (once).\n",
         ctx.adapter().name,
         baked.grid.nu,
         baked.grid.nv,
-        baked.sh_degree
+        baked.sh_degree,
+        2 * (nx - 1) * (ny - 1)
     );
-    println!("| size | motion | surface, CPU | surface, GPU draw | surface, GPU + readback | NeRF, CPU | GPU vs CPU (worst) |");
+    println!("| size | motion | surface, CPU | surface, GPU display | surface, GPU reference + readback | NeRF, CPU | GPU vs CPU: reference / display (worst) |");
     println!("|---|---|---:|---:|---:|---:|---:|");
     for &size in &sizes {
         let base = cams.frames[0].camera.resized(size, size);
@@ -207,17 +259,17 @@ fn main() {
             _ => 1,
         };
         for motion in [Motion::Static, Motion::Orbit, Motion::Zoom, Motion::Press] {
-            let r =
-                measure(motion, &base, frames, nerf_frames, &baked, &field, &model, &rest, (&ctx, &renderer, &sheet));
+            let r = measure(motion, &base, frames, nerf_frames, &baked, &field, &model, &rest, &gpu);
             let cell = |(m, s): (f64, f64)| format!("{m:.1} ± {s:.1} ({:.0})", 1e3 / m);
             println!(
-                "| {size}² | {} | {} | {} | {} | {} | {:.1} dB |",
+                "| {size}² | {} | {} | {} | {} | {} | {:.1} / {:.1} dB |",
                 motion.name(),
                 cell(r.cpu),
                 cell(r.gpu_draw),
                 cell(r.gpu_read),
                 r.nerf.map_or("—".into(), |(m, s)| format!("{m:.0} ± {s:.0} ({:.2})", 1e3 / m)),
-                r.agreement
+                r.agreement,
+                r.display_agreement
             );
         }
     }

@@ -89,6 +89,18 @@ pub struct SurfaceParams {
     pub _pad1: u32,
     /// The lighting's SH2 coefficients (rgb, w unused).
     pub lighting: [[f32; 4]; 9],
+    /// The sheet's s axis (world).
+    pub s_axis: [f32; 3],
+    /// Longest parallax step, metres.
+    pub parallax_limit: f32,
+    /// The sheet's t axis (world).
+    pub t_axis: [f32; 3],
+    /// Floor of |d_c·n̂| in the parallax step.
+    pub parallax_min_cos: f32,
+    /// What the display output composites the sheet over (RGB, the colours' encoding).
+    pub background: [f32; 3],
+    /// Unused.
+    pub _pad5: f32,
 }
 
 /// What the render kernel is called in messages about the joined module.
@@ -474,7 +486,7 @@ mod tests {
     fn surface_params_mirror_matches_the_wgsl_struct() {
         let module = parse(SURFACE_WGSL, SURFACE_WGSL_PATH);
         let rust = members!(SurfaceParams; view_proj, eye, deformed, grid_min, grid_max, grid_nu, grid_nv,
-            _pad2, _pad3, normal, min_cos, sh_coeffs, lit, _pad0, _pad1, lighting);
+            _pad2, _pad3, normal, min_cos, sh_coeffs, lit, _pad0, _pad1, lighting, s_axis, parallax_limit, t_axis, parallax_min_cos, background, _pad5);
         check_struct(&module, "SurfaceParams", std::mem::size_of::<SurfaceParams>(), &rust);
         // The deformation's uniform is the render kernel's, joined from the same file.
         let deform = members!(DeformParams; origin, band, axes, sheet_width, sheet_height, edge_margin,

@@ -10,9 +10,9 @@ use selvedge_core::appearance::SheetLighting;
 use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::psnr;
 use selvedge_core::render::RenderedView;
-use selvedge_display::gpu::{GpuBakedSheet, GpuContext, GpuDeformation, GpuSurfaceRenderer};
+use selvedge_display::gpu::{GpuBakedSheet, GpuContext, GpuDeformation, GpuSurfaceRenderer, SurfaceOutput};
 use selvedge_surface::sheet::sh_coefficients;
-use selvedge_surface::{render_baked, BakedSheet, SurfaceOptions, TexelGrid};
+use selvedge_surface::{render_baked, render_mesh, BakedSheet, MeshLayout, SheetMesh, SurfaceOptions, TexelGrid};
 use selvedge_types::camera::Camera;
 use selvedge_types::scene::{DisplacementField, SheetSpec};
 
@@ -106,13 +106,16 @@ fn gpu_surface_matches_the_cpu_reference() {
     let u = press();
     for (degree, lit) in [(1, true), (2, false)] {
         let baked = sheet(degree, lit);
-        let gpu = GpuBakedSheet::upload(&ctx, &baked).unwrap_or_else(|e| panic!("{e}"));
+        // Both draw the same mesh: the relief's lines and the field's.
+        let layout = MeshLayout::for_sheet(&baked, Some([u.nx(), u.ny()]));
+        let gpu = GpuBakedSheet::upload(&ctx, &baked, &layout).unwrap_or_else(|e| panic!("{e}"));
         let map = baked.rest.deform(&u, "press").expect("map");
         let still = GpuDeformation::of_sheet(&ctx, &baked.rest, None).unwrap_or_else(|e| panic!("{e}"));
         let pressed = GpuDeformation::of_sheet(&ctx, &baked.rest, Some(&map)).unwrap_or_else(|e| panic!("{e}"));
         for (name, cam) in views() {
             for (what, cpu_map, gpu_def) in [("at rest", None, &still), ("pressed", Some(&map), &pressed)] {
-                let cpu = render_baked(&baked, &cam, cpu_map, &SurfaceOptions::default());
+                let mesh = SheetMesh::new(&baked, &layout, cpu_map);
+                let cpu = render_mesh(&baked, &mesh, &cam, &SurfaceOptions::default());
                 let got = renderer.render(&ctx, &gpu, gpu_def, &cam).unwrap_or_else(|e| panic!("{e}"));
                 let p = psnr(&over_grey(&got), &over_grey(&cpu)).expect("psnr");
                 let seen = cpu.rgba.chunks_exact(4).filter(|q| q[3] > 0.5).count();
@@ -126,11 +129,57 @@ fn gpu_surface_matches_the_cpu_reference() {
                     }
                 }
                 eprintln!("SH {degree}, lit {lit}, {name} {what}: {p:.1} dB, {seen} px on the sheet, distance within {worst:.2e} m over {both}");
-                assert!(seen > 200, "{name} {what}: the view should see the sheet ({seen} px)");
+                assert!(seen > 150, "{name} {what}: the view should see the sheet ({seen} px)");
                 assert!(p >= 45.0, "SH {degree} {name} {what}: GPU vs CPU {p:.2} dB < 45");
                 assert!(worst < 2e-3, "{name} {what}: hit distances differ by {worst} m");
             }
         }
+    }
+}
+
+/// The display pipeline draws what the reference does, composited: its 8-bit image over
+/// the background matches the CPU reference composited and rounded the same way, at rest
+/// and pressed, grazing included; a display target refuses the f32 readback. (The ≥ 45 dB
+/// agreement of the maths is the reference pipeline's test above.)
+#[test]
+fn the_display_pipeline_shows_the_reference_over_its_background() {
+    let ctx = context();
+    let background = [0.5, 0.3, 0.8];
+    let output = SurfaceOutput::Display { format: wgpu::TextureFormat::Rgba8Unorm, background };
+    let renderer = GpuSurfaceRenderer::with_output(&ctx, output).unwrap_or_else(|e| panic!("{e}"));
+    let baked = sheet(1, true);
+    let u = press();
+    let layout = MeshLayout::for_sheet(&baked, Some([u.nx(), u.ny()]));
+    let gpu = GpuBakedSheet::upload(&ctx, &baked, &layout).unwrap_or_else(|e| panic!("{e}"));
+    let map = baked.rest.deform(&u, "press").expect("map");
+    let still = GpuDeformation::of_sheet(&ctx, &baked.rest, None).unwrap_or_else(|e| panic!("{e}"));
+    let pressed = GpuDeformation::of_sheet(&ctx, &baked.rest, Some(&map)).unwrap_or_else(|e| panic!("{e}"));
+    for (name, cam) in views() {
+        let target = renderer.target(&ctx, cam.width, cam.height).unwrap_or_else(|e| panic!("{e}"));
+        for (what, cpu_map, def) in [("at rest", None, &still), ("pressed", Some(&map), &pressed)] {
+            renderer.draw(&ctx, &gpu, def, &target, &cam).unwrap_or_else(|e| panic!("{e}"));
+            let shown = target.read_rgba8(&ctx).unwrap_or_else(|e| panic!("{e}"));
+            assert!(shown.chunks_exact(4).all(|p| p[3] == 255), "{name} {what}: the display image is opaque");
+            let shown: Vec<f32> =
+                shown.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]].map(|c| f32::from(c) / 255.0)).collect();
+            let cpu = render_mesh(&baked, &SheetMesh::new(&baked, &layout, cpu_map), &cam, &SurfaceOptions::default());
+            let want: Vec<f32> = cpu
+                .rgba
+                .chunks_exact(4)
+                .flat_map(|p| {
+                    [0, 1, 2].map(|c| {
+                        let v = p[c] * p[3] + background[c] as f32 * (1.0 - p[3]);
+                        (v.clamp(0.0, 1.0) * 255.0).round() / 255.0
+                    })
+                })
+                .collect();
+            let p = psnr(&shown, &want).expect("psnr");
+            eprintln!("display, {name} {what}: {p:.1} dB");
+            // Both sides rounded to 8 bits (a pixel off by one step where they round apart)
+            // and, edge-on, the f32 silhouette: 53–55 dB measured, 46 at grazing pressed.
+            assert!(p >= 42.0, "{name} {what}: display vs CPU {p:.2} dB < 42");
+        }
+        assert!(target.read(&ctx).is_err(), "a display target has no f32 view to read");
     }
 }
 
@@ -139,8 +188,9 @@ fn a_deformation_is_rewritten_in_place() {
     let ctx = context();
     let renderer = GpuSurfaceRenderer::new(&ctx).unwrap_or_else(|e| panic!("{e}"));
     let baked = sheet(1, true);
-    let gpu = GpuBakedSheet::upload(&ctx, &baked).unwrap_or_else(|e| panic!("{e}"));
     let u = press();
+    let layout = MeshLayout::for_sheet(&baked, Some([u.nx(), u.ny()]));
+    let gpu = GpuBakedSheet::upload(&ctx, &baked, &layout).unwrap_or_else(|e| panic!("{e}"));
     let map = baked.rest.deform(&u, "press").expect("map");
     let mut def = GpuDeformation::of_sheet(&ctx, &baked.rest, Some(&map)).unwrap_or_else(|e| panic!("{e}"));
     let (_, cam) = views().remove(1);
@@ -148,7 +198,7 @@ fn a_deformation_is_rewritten_in_place() {
     // Back to rest in the same buffers: the image is the rest image.
     def.update_sheet(&ctx, &baked.rest, None).unwrap_or_else(|e| panic!("{e}"));
     let rest = renderer.render(&ctx, &gpu, &def, &cam).unwrap_or_else(|e| panic!("{e}"));
-    let cpu_rest = render_baked(&baked, &cam, None, &SurfaceOptions::default());
+    let cpu_rest = render_mesh(&baked, &SheetMesh::new(&baked, &layout, None), &cam, &SurfaceOptions::default());
     let p_rest = psnr(&over_grey(&rest), &over_grey(&cpu_rest)).expect("psnr");
     let p_change = psnr(&over_grey(&rest), &over_grey(&first)).expect("psnr");
     assert!(

@@ -18,7 +18,7 @@ use selvedge_display::gpu::{
 };
 use selvedge_display::ray_cache::{CpuExecutor, FrameCounts, FrameError, RayCache, SceneChange};
 use selvedge_physics::simulate::changed_region;
-use selvedge_surface::{render_mesh, BakedSheet, SheetMesh, SurfaceOptions};
+use selvedge_surface::{render_mesh, BakedSheet, MeshLayout, SheetMesh, SurfaceOptions};
 use selvedge_types::camera::Camera;
 use selvedge_types::scene::DisplacementField;
 use selvedge_types::{MaterialRegion, SheetChange};
@@ -53,6 +53,7 @@ pub enum Backend {
 /// the sheet uploaded once and the deformation rewritten in place per frame.
 pub struct SurfaceBackend {
     sheet: Arc<BakedSheet>,
+    layout: MeshLayout,
     gpu: Option<SurfaceGpu>,
 }
 
@@ -66,18 +67,20 @@ struct SurfaceGpu {
 
 impl SurfaceBackend {
     /// Draws `sheet` on wgpu's render pipeline (`gpu`; an error that says what to install
-    /// when there is no adapter) or on the CPU reference renderer.
-    pub fn new(sheet: Arc<BakedSheet>, gpu: bool) -> Result<Self, GpuError> {
+    /// when there is no adapter) or on the CPU reference renderer; the mesh follows the
+    /// relief and the physics' `[nx, ny]` field nodes.
+    pub fn new(sheet: Arc<BakedSheet>, field_nodes: [usize; 2], gpu: bool) -> Result<Self, GpuError> {
+        let layout = MeshLayout::for_sheet(&sheet, Some(field_nodes));
         let gpu = if gpu {
             let ctx = GpuContext::new()?;
             let renderer = GpuSurfaceRenderer::new(&ctx)?;
-            let uploaded = GpuBakedSheet::upload(&ctx, &sheet)?;
+            let uploaded = GpuBakedSheet::upload(&ctx, &sheet, &layout)?;
             let deformation = GpuDeformation::of_sheet(&ctx, &sheet.rest, None)?;
             Some(SurfaceGpu { ctx, renderer, sheet: uploaded, deformation, target: None })
         } else {
             None
         };
-        Ok(SurfaceBackend { sheet, gpu })
+        Ok(SurfaceBackend { sheet, layout, gpu })
     }
 
     /// One view of the sheet deformed by `field`: straight-alpha RGBA and hit distances.
@@ -94,7 +97,7 @@ impl SurfaceBackend {
                 Ok(target.read(&g.ctx)?)
             }
             None => {
-                let mesh = SheetMesh::new(&self.sheet, Some(&map));
+                let mesh = SheetMesh::new(&self.sheet, &self.layout, Some(&map));
                 Ok(render_mesh(&self.sheet, &mesh, camera, &SurfaceOptions::default()))
             }
         }

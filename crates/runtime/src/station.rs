@@ -284,7 +284,7 @@ impl Station {
                 path: c.model.path.clone(),
                 message: "the surface renderer needs the baked sheet (model.surface)".into(),
             })?;
-            Ok(Backend::Surface(Box::new(SurfaceBackend::new(sheet, gpu)?)))
+            Ok(Backend::Surface(Box::new(SurfaceBackend::new(sheet, [nx, ny], gpu)?)))
         };
         let backend = match c.render.renderer {
             RendererChoice::NerfCpu => Backend::Cpu,

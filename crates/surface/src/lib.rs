@@ -16,10 +16,12 @@
 pub mod bake;
 pub mod file;
 pub mod grid;
+pub mod layout;
 pub mod raster;
 pub mod sheet;
 
 pub use bake::{bake_sheet, BakeError, BakeOptions, BakeReport};
 pub use grid::TexelGrid;
+pub use layout::{MeshLayout, MAX_MESH_NODES};
 pub use raster::{render_baked, render_mesh, SheetMesh, SurfaceOptions};
 pub use sheet::BakedSheet;

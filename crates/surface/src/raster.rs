@@ -1,13 +1,13 @@
 //! The CPU reference renderer of a baked sheet: the grid mesh, displaced, intersected
 //! per pixel.
 //!
-//! [`SheetMesh`] is the mesh the GPU's vertex stage draws: nodes spread evenly over the
-//! texel grid (at most [`MAX_MESH_NODES`] per axis), each at the baked surface point of
-//! its material coordinates moved by the displacement (forward and exact: no inverse
-//! map), two triangles per cell. [`render_baked`] casts each pixel's ray (rayon over
+//! [`SheetMesh`] is the mesh the GPU's vertex stage draws: nodes on a [`MeshLayout`]'s
+//! lines, each at the baked surface point of its material coordinates moved by the
+//! displacement (forward and exact: no inverse map), two triangles per cell. [`render_baked`] casts each pixel's ray (rayon over
 //! tiles, triangles binned per tile by their projected bounds), keeps the nearest hit,
 //! interpolates the material coordinates by its barycentrics — the perspective-correct
-//! interpolation a rasteriser does — and shades there ([`BakedSheet::shade`]).
+//! interpolation a rasteriser does — takes one parallax step from the mesh to the baked
+//! height ([`BakedSheet::parallax`]) and shades there ([`BakedSheet::shade`]).
 
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -16,10 +16,9 @@ use selvedge_core::deform::SheetDeformation;
 use selvedge_core::render::RenderedView;
 use selvedge_types::camera::Camera;
 
+use crate::layout::MeshLayout;
 use crate::sheet::{BakedSheet, NodeFrame, SurfacePoint};
 
-/// Most mesh nodes along either axis.
-pub const MAX_MESH_NODES: usize = 193;
 /// Pixels per side of a binning tile.
 const TILE: u32 = 16;
 
@@ -36,38 +35,29 @@ pub struct SheetMesh {
     pub world: Vec<DVec3>,
     /// Orientation of each node (R of F, rest and deformed normals).
     pub frames: Vec<NodeFrame>,
+    /// Each node's height along the sheet normal (the layout's).
+    pub heights: Vec<f64>,
 }
 
 impl SheetMesh {
-    /// The node layout over `sheet`'s texel grid: at most [`MAX_MESH_NODES`] per axis,
-    /// evenly spread, the first and last on the grid's bounds.
-    pub fn layout(sheet: &BakedSheet) -> (usize, usize, Vec<[f64; 2]>) {
-        let g = &sheet.grid;
-        let (nx, ny) = (g.nu.min(MAX_MESH_NODES), g.nv.min(MAX_MESH_NODES));
-        let at = |k: usize, n: usize, lo: f64, hi: f64| {
-            if k + 1 >= n {
-                hi
-            } else {
-                lo + (hi - lo) * k as f64 / (n - 1) as f64
-            }
-        };
-        let material = (0..ny)
-            .flat_map(|j| (0..nx).map(move |i| [at(i, nx, g.s_min, g.s_max), at(j, ny, g.t_min, g.t_max)]))
-            .collect();
-        (nx, ny, material)
-    }
-
-    /// The mesh of `sheet` at rest or moved by `deformation`.
-    pub fn new(sheet: &BakedSheet, deformation: Option<&SheetDeformation<'_>>) -> Self {
-        let (nx, ny, material) = Self::layout(sheet);
+    /// The mesh of `sheet` on `layout`'s lines and node heights, at rest or moved by
+    /// `deformation`.
+    pub fn new(sheet: &BakedSheet, layout: &MeshLayout, deformation: Option<&SheetDeformation<'_>>) -> Self {
+        let (nx, ny) = layout.size();
+        let material = layout.nodes();
         let (world, frames) = material
             .par_iter()
-            .map(|&[s, t]| {
+            .zip(&layout.heights)
+            .map(|(&[s, t], &h)| {
                 let f = deformation.map_or(DMat3::IDENTITY, |m| m.gradient_at(s, t));
-                (sheet.world_at(s, t, deformation), sheet.frame_at(s, t, f))
+                let world = match deformation {
+                    Some(d) => d.world_from_material(s, t, h),
+                    None => sheet.rest.world_from_material(s, t, h),
+                };
+                (world, sheet.frame_at(s, t, f))
             })
             .unzip();
-        SheetMesh { nx, ny, material, world, frames }
+        SheetMesh { nx, ny, material, world, frames, heights: layout.heights.clone() }
     }
 
     /// Triangle `k`'s node indices (two per cell, cell-major, s fastest; the order the
@@ -107,6 +97,12 @@ impl SheetMesh {
         let r = fr[0].rotation * w[0] + fr[1].rotation * w[1] + fr[2].rotation * w[2];
         let dir_c = (r.transpose() * dir).normalize_or_zero();
         SurfacePoint { s, t, dir, dir_c, n_rest, n_now: lerp(&|f| f.n_now) }
+    }
+
+    /// The mesh's height at barycentrics `w` of triangle `tri`.
+    pub fn height(&self, tri: usize, w: [f64; 3]) -> f64 {
+        let n = self.triangle(tri);
+        w[0] * self.heights[n[0]] + w[1] * self.heights[n[1]] + w[2] * self.heights[n[2]]
     }
 
     /// Number of triangles.
@@ -156,14 +152,17 @@ fn intersect(o: DVec3, d: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<(f64, f
 }
 
 /// Renders `sheet` as `camera` sees it, at rest or deformed, on the CPU: straight-alpha
-/// RGBA and the hit distance per pixel (0 where the ray misses the sheet).
+/// RGBA and the hit distance per pixel (0 where the ray misses the sheet). The mesh is
+/// laid out for the sheet and the deformation's field ([`MeshLayout::for_sheet`]); a
+/// caller drawing many views builds it once and calls [`render_mesh`].
 pub fn render_baked(
     sheet: &BakedSheet,
     camera: &Camera,
     deformation: Option<&SheetDeformation<'_>>,
     opts: &SurfaceOptions,
 ) -> RenderedView {
-    let mesh = SheetMesh::new(sheet, deformation);
+    let field = deformation.map(|d| [d.displacement().nx(), d.displacement().ny()]);
+    let mesh = SheetMesh::new(sheet, &MeshLayout::for_sheet(sheet, field), deformation);
     render_mesh(sheet, &mesh, camera, opts)
 }
 
@@ -243,7 +242,9 @@ pub fn render_mesh(sheet: &BakedSheet, mesh: &SheetMesh, camera: &Camera, opts: 
             for (p, hit) in best.iter().enumerate() {
                 let (px, dist) = match hit {
                     Some(hit) => {
-                        let point = mesh.point(hit.tri, [1.0 - hit.u - hit.v, hit.u, hit.v], dirs[p]);
+                        let w = [1.0 - hit.u - hit.v, hit.u, hit.v];
+                        let point = mesh.point(hit.tri, w, dirs[p]);
+                        let point = sheet.parallax(point, mesh.height(hit.tri, w));
                         (sheet.shade(&point, shading.as_ref()), hit.t as f32)
                     }
                     None => ([0.0; 4], 0.0),

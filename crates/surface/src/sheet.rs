@@ -13,9 +13,9 @@
 //! through a slab (|d_c·n̂| floored at [`MIN_COS`]); a lit model's colour is reshaded at
 //! the deformed normal F⁻ᵀ n_rest ([`Reshading`]) as the NeRF path reshades its samples.
 
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec2, DVec3};
 use selvedge_core::appearance::{deformed_normal, Reshading, SheetLighting};
-use selvedge_core::deform::{RestSheet, SheetDeformation};
+use selvedge_core::deform::RestSheet;
 use selvedge_core::field::sh::{sh_degree4, SH_COEFFS};
 
 use crate::grid::TexelGrid;
@@ -23,6 +23,11 @@ use crate::grid::TexelGrid;
 /// |d_c·n̂| is floored here in the opacity law: a grazing ray through a slab sees at most
 /// 20× its normal optical depth.
 pub const MIN_COS: f64 = 0.05;
+/// Longest parallax step, texels (a grazing ray's step is clamped, not extrapolated).
+pub const MAX_PARALLAX_TEXELS: f64 = 4.0;
+/// Floor of |d_c·n̂| in the parallax step: near grazing the step would amplify any
+/// error in the height or the direction twentyfold; it is held at four times the gap.
+pub const PARALLAX_MIN_COS: f64 = 0.25;
 /// Highest SH degree a bake may hold (the field's view encoding: 16 coefficients).
 pub const MAX_SH_DEGREE: u32 = 3;
 
@@ -121,14 +126,26 @@ impl BakedSheet {
         (0..4).map(|k| b.weights[k] * f64::from(self.height[b.nodes[k]])).sum()
     }
 
-    /// World position of the surface at material point (s, t): at rest, or moved by
-    /// `deformation` (the same map the NeRF path inverts).
-    pub fn world_at(&self, s: f64, t: f64, deformation: Option<&SheetDeformation<'_>>) -> DVec3 {
-        let h = self.height_at(s, t);
-        match deformation {
-            Some(d) => d.world_from_material(s, t, h),
-            None => self.rest.world_from_material(s, t, h),
+    /// `p` moved along its ray from the mesh, which passes at height `mesh_height` there,
+    /// to the baked height: one parallax step in the canonical frame, (s, t) shifted by
+    /// (h(s, t) − h_mesh)·(d_s, d_t)/d_n (|d_n| floored at [`PARALLAX_MIN_COS`]), at most
+    /// [`MAX_PARALLAX_TEXELS`] texels. A coarse
+    /// mesh so shows each texel where the bake put it (its colour was fitted there).
+    pub fn parallax(&self, p: SurfacePoint, mesh_height: f64) -> SurfacePoint {
+        let spec = self.rest.sheet();
+        let (a, b, n) = (DVec3::from(spec.s_axis), DVec3::from(spec.t_axis), DVec3::from(spec.normal()));
+        let (ds, dt, dn) = (p.dir_c.dot(a), p.dir_c.dot(b), p.dir_c.dot(n));
+        let dh = self.height_at(p.s, p.t) - mesh_height;
+        // Along the ray by δ = Δh / d_n (the height changes by δ·d_n).
+        let step = if dn == 0.0 { 0.0 } else { dh * dn.signum() / dn.abs().max(PARALLAX_MIN_COS) };
+        let [gs, gt] = self.grid.spacing();
+        let limit = MAX_PARALLAX_TEXELS * gs.min(gt);
+        let shift = DVec2::new(ds, dt) * step;
+        let shift = if shift.length() > limit { shift * (limit / shift.length()) } else { shift };
+        if !shift.is_finite() {
+            return p;
         }
+        SurfacePoint { s: p.s + shift.x, t: p.t + shift.y, ..p }
     }
 
     /// How the sheet is oriented at material point (s, t) where the deformation gradient

@@ -5,7 +5,7 @@ use glam::{DVec3, Vec3};
 use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::psnr;
 use selvedge_core::render::{RenderOptions, RenderedView};
-use selvedge_surface::{bake_sheet, file, render_baked, BakeOptions, SheetMesh, SurfaceOptions};
+use selvedge_surface::{bake_sheet, file, render_baked, BakeOptions, MeshLayout, SheetMesh, SurfaceOptions};
 use selvedge_types::camera::Camera;
 use selvedge_types::scene::DisplacementField;
 
@@ -116,8 +116,9 @@ fn mesh_nodes_move_by_the_displacement() {
     let (baked, _) = bake_sheet(&model, &rest, &training_cameras(), &opts).expect("bake");
     let u = press();
     let map = rest.deform(&u, "press").expect("map");
-    let at_rest = SheetMesh::new(&baked, None);
-    let pressed = SheetMesh::new(&baked, Some(&map));
+    let layout = MeshLayout::for_sheet(&baked, Some([u.nx(), u.ny()]));
+    let at_rest = SheetMesh::new(&baked, &layout, None);
+    let pressed = SheetMesh::new(&baked, &layout, Some(&map));
     for (k, &[s, t]) in at_rest.material.iter().enumerate() {
         let moved = pressed.world[k] - at_rest.world[k];
         let want = u.sample(s, t);

@@ -8,8 +8,9 @@
 use bytemuck::Zeroable;
 use selvedge_core::render::RenderedView;
 use selvedge_surface::raster::SheetMesh;
-use selvedge_surface::sheet::MIN_COS;
+use selvedge_surface::sheet::{MAX_PARALLAX_TEXELS, MIN_COS, PARALLAX_MIN_COS};
 use selvedge_surface::BakedSheet;
+use selvedge_surface::MeshLayout;
 use selvedge_types::camera::Camera;
 use wgpu::util::DeviceExt;
 
@@ -20,27 +21,50 @@ use crate::shader_types::{SurfaceParams, SURFACE_WGSL, SURFACE_WGSL_PATH};
 
 /// The texels: half-float RGBA, filterable (sampled bilinearly in one operation).
 const TEXEL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+/// The baked heights: half floats, filterable.
+const HEIGHT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R16Float;
 /// Colour target: straight-alpha RGBA, f32 (read back exactly).
 const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 /// Distance target: the hit distance per pixel.
 const DISTANCE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
 /// The z-buffer.
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-/// Floats per vertex: rest position, material (s, t), rest normal (`VertexIn`).
-const VERTEX_FLOATS: usize = 8;
+/// Floats per vertex: rest position, material (s, t), rest normal, height (`VertexIn`).
+const VERTEX_FLOATS: usize = 9;
 /// Near and far planes of the projection, metres (a station's camera is 0.5–5 m away).
 const NEAR_M: f32 = 0.02;
 const FAR_M: f32 = 200.0;
 
-/// The surface pipeline.
+/// What a surface pipeline draws into.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SurfaceOutput {
+    /// Straight-alpha RGBA in f32 and the hit distance: read back exactly, to check
+    /// against the CPU reference and to pick.
+    Reference,
+    /// One colour target of `format` (8-bit for a window or a display image), the
+    /// nearest surface composited over `background` (and cleared to it): what a visitor
+    /// sees, and the least a frame can cost.
+    Display {
+        /// The target's format.
+        format: wgpu::TextureFormat,
+        /// RGB the sheet is drawn over, in the colours' own (sRGB) encoding.
+        background: [f64; 3],
+    },
+}
+
+/// The surface pipelines: one for the sheet at rest, one deformed (specialised by the
+/// shader's `DEFORMED` constant).
 pub struct GpuSurfaceRenderer {
-    pipeline: wgpu::RenderPipeline,
+    rest: wgpu::RenderPipeline,
+    deformed: wgpu::RenderPipeline,
     layout: wgpu::BindGroupLayout,
+    output: SurfaceOutput,
 }
 
 /// A baked sheet on the GPU: its texels, the mesh's triangles, the lattice.
 pub struct GpuBakedSheet {
     texels: wgpu::TextureView,
+    heights: wgpu::TextureView,
     sampler: wgpu::Sampler,
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
@@ -48,18 +72,21 @@ pub struct GpuBakedSheet {
     base: SurfaceParams,
 }
 
-/// The textures one view size renders into.
+/// The textures one view size renders into (the distance only for
+/// [`SurfaceOutput::Reference`]).
 pub struct SurfaceTarget {
     colour: wgpu::Texture,
-    distance: wgpu::Texture,
+    distance: Option<wgpu::Texture>,
+    clear: wgpu::Color,
     depth: wgpu::TextureView,
     width: u32,
     height: u32,
 }
 
 impl GpuBakedSheet {
-    /// Uploads `sheet` (checked: every texture matches its lattice).
-    pub fn upload(ctx: &GpuContext, sheet: &BakedSheet) -> Result<Self, GpuError> {
+    /// Uploads `sheet` (checked: every texture matches its lattice) with its mesh on
+    /// `layout`'s lines ([`MeshLayout::for_sheet`], for the fields it will be shown under).
+    pub fn upload(ctx: &GpuContext, sheet: &BakedSheet, layout: &MeshLayout) -> Result<Self, GpuError> {
         sheet.check().map_err(GpuError::Model)?;
         let m = sheet.coefficients();
         let (nu, nv) = (sheet.grid.nu as u32, sheet.grid.nv as u32);
@@ -93,6 +120,22 @@ impl GpuBakedSheet {
             wgpu::util::TextureDataOrder::LayerMajor,
             bytemuck::cast_slice(&halves),
         );
+        let height_halves: Vec<u16> = sheet.height.iter().map(|&h| half::f16::from_f32(h).to_bits()).collect();
+        let heights = ctx.device.create_texture_with_data(
+            &ctx.queue,
+            &wgpu::TextureDescriptor {
+                label: Some("surface heights"),
+                size: wgpu::Extent3d { width: nu, height: nv, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: HEIGHT_FORMAT,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                view_formats: &[],
+            },
+            wgpu::util::TextureDataOrder::LayerMajor,
+            bytemuck::cast_slice(&height_halves),
+        );
         let texel_view = texels.create_view(&wgpu::TextureViewDescriptor {
             dimension: Some(wgpu::TextureViewDimension::D2Array),
             ..Default::default()
@@ -105,12 +148,12 @@ impl GpuBakedSheet {
             min_filter: wgpu::FilterMode::Linear,
             ..Default::default()
         });
-        let mesh = SheetMesh::new(sheet, None);
+        let mesh = SheetMesh::new(sheet, layout, None);
         let indices: Vec<u32> = (0..mesh.triangles()).flat_map(|k| mesh.triangle(k).map(|v| v as u32)).collect();
         let vertices: Vec<[f32; VERTEX_FLOATS]> = (0..mesh.world.len())
             .map(|k| {
-                let (x, [s, t], n) = (mesh.world[k], mesh.material[k], mesh.frames[k].n_rest);
-                [x.x as f32, x.y as f32, x.z as f32, s as f32, t as f32, n.x as f32, n.y as f32, n.z as f32]
+                let (x, [s, t], n, h) = (mesh.world[k], mesh.material[k], mesh.frames[k].n_rest, mesh.heights[k]);
+                [x.x as f32, x.y as f32, x.z as f32, s as f32, t as f32, n.x as f32, n.y as f32, n.z as f32, h as f32]
             })
             .collect();
         let init = |label, contents: &[u8], usage| {
@@ -123,7 +166,9 @@ impl GpuBakedSheet {
                 lighting[k] = [c[0], c[1], c[2], 0.0];
             }
         }
-        let normal = sheet.rest.sheet().normal();
+        let spec = sheet.rest.sheet();
+        let normal = spec.normal();
+        let [gs, gt] = g.spacing();
         let base = SurfaceParams {
             grid_min: [g.s_min as f32, g.t_min as f32],
             grid_max: [g.s_max as f32, g.t_max as f32],
@@ -134,10 +179,15 @@ impl GpuBakedSheet {
             sh_coeffs: m as u32,
             lit: u32::from(sheet.lighting.is_some()),
             lighting,
+            s_axis: spec.s_axis.map(|v| v as f32),
+            t_axis: spec.t_axis.map(|v| v as f32),
+            parallax_limit: (MAX_PARALLAX_TEXELS * gs.min(gt)) as f32,
+            parallax_min_cos: PARALLAX_MIN_COS as f32,
             ..Zeroable::zeroed()
         };
         Ok(GpuBakedSheet {
             texels: texel_view,
+            heights: heights.create_view(&Default::default()),
             sampler,
             vertices: init("surface vertices", bytemuck::cast_slice(&vertices), wgpu::BufferUsages::VERTEX),
             indices: init("surface triangles", bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX),
@@ -173,8 +223,13 @@ pub fn view_projection(camera: &Camera) -> [[f32; 4]; 4] {
 }
 
 impl GpuSurfaceRenderer {
-    /// Builds the pipeline (naga validates the joined shader here).
+    /// Builds the reference pipeline (naga validates the joined shader here).
     pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
+        Self::with_output(ctx, SurfaceOutput::Reference)
+    }
+
+    /// Builds the pipeline drawing into `output`'s targets.
+    pub fn with_output(ctx: &GpuContext, output: SurfaceOutput) -> Result<Self, GpuError> {
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -208,6 +263,14 @@ impl GpuSurfaceRenderer {
                 entry(2, uniform),
                 entry(3, storage),
                 entry(4, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering)),
+                entry(
+                    5,
+                    wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                ),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -216,24 +279,32 @@ impl GpuSurfaceRenderer {
             immediate_size: 0,
         });
         let target = |format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        let (fs_entry, targets) = match output {
+            SurfaceOutput::Reference => ("fs_main", vec![target(COLOUR_FORMAT), target(DISTANCE_FORMAT)]),
+            // Composited in the shader, so only the nearest surface counts.
+            SurfaceOutput::Display { format, .. } => ("fs_display", vec![target(format)]),
+        };
+        let pipeline = |deformed: bool| {
+            let constants = [("DEFORMED", if deformed { 1.0 } else { 0.0 })];
+            let options = wgpu::PipelineCompilationOptions { constants: &constants, ..Default::default() };
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("surface"),
             layout: Some(&pipeline_layout),
             vertex: wgpu::VertexState {
                 module: &shader,
                 entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
+                compilation_options: options.clone(),
                 buffers: &[Some(wgpu::VertexBufferLayout {
                     array_stride: (VERTEX_FLOATS * 4) as u64,
                     step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x2, 2 => Float32x3],
+                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x2, 2 => Float32x3, 3 => Float32],
                 })],
             },
             fragment: Some(wgpu::FragmentState {
                 module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[target(COLOUR_FORMAT), target(DISTANCE_FORMAT)],
+                entry_point: Some(fs_entry),
+                compilation_options: options,
+                targets: &targets,
             }),
             primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
             depth_stencil: Some(wgpu::DepthStencilState {
@@ -246,11 +317,13 @@ impl GpuSurfaceRenderer {
             multisample: wgpu::MultisampleState::default(),
             multiview_mask: None,
             cache: None,
-        });
+            })
+        };
+        let (rest, deformed) = (pipeline(false), pipeline(true));
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Operation(format!("{SURFACE_WGSL_PATH}: {e}")));
         }
-        Ok(GpuSurfaceRenderer { pipeline, layout })
+        Ok(GpuSurfaceRenderer { rest, deformed, layout, output })
     }
 
     /// Textures for `width`×`height` views (reuse them across frames).
@@ -276,13 +349,19 @@ impl GpuSurfaceRenderer {
         };
         let out = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
         let depth = texture("surface depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
-        Ok(SurfaceTarget {
-            colour: texture("surface colour", COLOUR_FORMAT, out),
-            distance: texture("surface distance", DISTANCE_FORMAT, out),
-            depth: depth.create_view(&Default::default()),
-            width,
-            height,
-        })
+        let (colour, distance, clear) = match self.output {
+            SurfaceOutput::Reference => (
+                texture("surface colour", COLOUR_FORMAT, out),
+                Some(texture("surface distance", DISTANCE_FORMAT, out)),
+                wgpu::Color::TRANSPARENT,
+            ),
+            SurfaceOutput::Display { format, background: [r, g, b] } => (
+                texture("surface display", format, out | wgpu::TextureUsages::TEXTURE_BINDING),
+                None,
+                wgpu::Color { r, g, b, a: 1.0 },
+            ),
+        };
+        Ok(SurfaceTarget { colour, distance, clear, depth: depth.create_view(&Default::default()), width, height })
     }
 
     /// Draws `camera`'s view of `sheet` into `target` (the camera's size must be the
@@ -303,8 +382,13 @@ impl GpuSurfaceRenderer {
             )));
         }
         let device = &ctx.device;
+        let background = match self.output {
+            SurfaceOutput::Display { background, .. } => background.map(|c| c as f32),
+            SurfaceOutput::Reference => [0.0; 3],
+        };
         let params = SurfaceParams {
             view_proj: view_projection(camera),
+            background,
             eye: camera.position().to_array(),
             deformed: deformation.deformed,
             ..sheet.base
@@ -323,26 +407,28 @@ impl GpuSurfaceRenderer {
                 wgpu::BindGroupEntry { binding: 2, resource: deformation.params.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: deformation.nodes.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&sheet.sampler) },
+                wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(&sheet.heights) },
             ],
         });
         let colour = target.colour.create_view(&Default::default());
-        let distance = target.distance.create_view(&Default::default());
-        let clear = |view| {
+        let distance = target.distance.as_ref().map(|d| d.create_view(&Default::default()));
+        let clear = |view, colour| {
             Some(wgpu::RenderPassColorAttachment {
                 view,
                 depth_slice: None,
                 resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                    store: wgpu::StoreOp::Store,
-                },
+                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(colour), store: wgpu::StoreOp::Store },
             })
         };
+        let mut attachments = vec![clear(&colour, target.clear)];
+        if let Some(d) = &distance {
+            attachments.push(clear(d, wgpu::Color::TRANSPARENT));
+        }
         let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("surface") });
         {
             let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("surface"),
-                color_attachments: &[clear(&colour), clear(&distance)],
+                color_attachments: &attachments,
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &target.depth,
                     depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
@@ -352,7 +438,7 @@ impl GpuSurfaceRenderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.pipeline);
+            pass.set_pipeline(if deformation.deformed == 1 { &self.deformed } else { &self.rest });
             pass.set_bind_group(0, &bind, &[]);
             pass.set_vertex_buffer(0, sheet.vertices.slice(..));
             pass.set_index_buffer(sheet.indices.slice(..), wgpu::IndexFormat::Uint32);
@@ -386,6 +472,9 @@ impl SurfaceTarget {
     /// `buffer` on the GPU and waits: what a window's blit reads. The width must be a
     /// multiple of 16 (wgpu's 256-byte row alignment).
     pub fn copy_colour(&self, ctx: &GpuContext, buffer: &wgpu::Buffer) -> Result<(), GpuError> {
+        if self.colour.format() != COLOUR_FORMAT {
+            return Err(GpuError::Operation("only a reference target's f32 colour is copied".into()));
+        }
         let row = self.width * 16;
         if !row.is_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) {
             return Err(GpuError::Operation(format!("a {}-pixel row cannot be copied unpadded", self.width)));
@@ -408,23 +497,40 @@ impl SurfaceTarget {
         ctx.wait()
     }
 
-    /// Reads the last drawn view back (waits for the GPU).
+    /// The colour texture (a display target's image, for a window to present).
+    pub fn colour(&self) -> &wgpu::Texture {
+        &self.colour
+    }
+
+    /// Reads the last drawn view of a reference target back (waits for the GPU).
     pub fn read(&self, ctx: &GpuContext) -> Result<RenderedView, GpuError> {
-        let rgba = read_texture(ctx, &self.colour, 16, self.width, self.height)?;
-        let depth = read_texture(ctx, &self.distance, 4, self.width, self.height)?;
+        let Some(distance) = &self.distance else {
+            return Err(GpuError::Operation("a display target holds no straight-alpha view; read_rgba8 it".into()));
+        };
+        let rgba = bytemuck::pod_collect_to_vec(&read_texture(ctx, &self.colour, 16, self.width, self.height)?);
+        let depth = bytemuck::pod_collect_to_vec(&read_texture(ctx, distance, 4, self.width, self.height)?);
         Ok(RenderedView { width: self.width, height: self.height, rgba, depth, density_samples: 0, colour_samples: 0 })
+    }
+
+    /// Reads the last drawn image of an 8-bit display target back (RGBA, rows unpadded;
+    /// waits for the GPU).
+    pub fn read_rgba8(&self, ctx: &GpuContext) -> Result<Vec<u8>, GpuError> {
+        if self.colour.format().block_copy_size(None) != Some(4) || self.distance.is_some() {
+            return Err(GpuError::Operation(format!("a {:?} target is not an 8-bit image", self.colour.format())));
+        }
+        read_texture(ctx, &self.colour, 4, self.width, self.height)
     }
 }
 
 /// Copies a texture of `texel_bytes` per pixel into a buffer (rows padded to wgpu's
-/// 256-byte alignment) and returns its floats, rows unpadded.
+/// 256-byte alignment) and returns its bytes, rows unpadded.
 fn read_texture(
     ctx: &GpuContext,
     texture: &wgpu::Texture,
     texel_bytes: u32,
     w: u32,
     h: u32,
-) -> Result<Vec<f32>, GpuError> {
+) -> Result<Vec<u8>, GpuError> {
     let row = w * texel_bytes;
     let padded = row.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
     let buf = ctx.device.create_buffer(&wgpu::BufferDescriptor {
@@ -445,10 +551,10 @@ fn read_texture(
     );
     ctx.queue.submit([enc.finish()]);
     let bytes = read_bytes(ctx, &buf)?;
-    let mut out = Vec::with_capacity((row / 4 * h) as usize);
+    let mut out = Vec::with_capacity((row * h) as usize);
     for r in 0..h as usize {
         let start = r * padded as usize;
-        out.extend(bytemuck::pod_collect_to_vec::<u8, f32>(&bytes[start..start + row as usize]));
+        out.extend_from_slice(&bytes[start..start + row as usize]);
     }
     Ok(out)
 }

@@ -126,7 +126,7 @@ enum Drawn<'a> {
         cache: RayCache,
     },
     Surface {
-        renderer: GpuSurfaceRenderer,
+        renderer: Box<GpuSurfaceRenderer>,
         sheet: GpuBakedSheet,
         deformation: GpuDeformation,
         target: SurfaceTarget,
@@ -461,14 +461,15 @@ pub fn show_surface(
         )));
     }
     let renderer = GpuSurfaceRenderer::new(ctx)?;
-    let uploaded = GpuBakedSheet::upload(ctx, sheet)?;
+    let field = map.map(|m| [m.displacement().nx(), m.displacement().ny()]);
+    let uploaded = GpuBakedSheet::upload(ctx, sheet, &selvedge_surface::MeshLayout::for_sheet(sheet, field))?;
     let deformation = GpuDeformation::of_sheet(ctx, &sheet.rest, map)?;
     let drawn_target = renderer.target(ctx, camera.width, camera.height)?;
     let target = FrameTarget::image(ctx, camera.width, camera.height)?;
     let s = sheet.rest.sheet();
     let centre = sheet.rest.world_from_material(0.5 * s.width_m, 0.5 * s.height_m, 0.0).as_vec3();
     let rig = CameraRig::about(*camera, centre);
-    let drawn = Drawn::Surface { renderer, sheet: uploaded, deformation, target: drawn_target };
+    let drawn = Drawn::Surface { renderer: Box::new(renderer), sheet: uploaded, deformation, target: drawn_target };
     run_window(ctx, drawn, rig, &target, opts)
 }
 

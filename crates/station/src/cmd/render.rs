@@ -315,12 +315,13 @@ fn run_surface(a: &RenderArgs) -> Result<RenderSummary> {
     if a.gpu && lighting.is_some() {
         eprintln!("note: a relit view renders on the CPU (the surface pipeline shades at the fitted lighting)");
     }
+    let layout = selvedge_surface::MeshLayout::for_sheet(&baked, field.as_ref().map(|(_, f)| [f.nx(), f.ny()]));
     let gpu = if a.gpu && lighting.is_none() {
         use selvedge_display::gpu::{GpuBakedSheet, GpuContext, GpuDeformation, GpuSurfaceRenderer};
         match GpuContext::new() {
             Ok(ctx) => {
                 let renderer = GpuSurfaceRenderer::new(&ctx)?;
-                let sheet = GpuBakedSheet::upload(&ctx, &baked)?;
+                let sheet = GpuBakedSheet::upload(&ctx, &baked, &layout)?;
                 let deformation = GpuDeformation::of_sheet(&ctx, &baked.rest, map.as_ref())?;
                 Some((ctx, renderer, sheet, deformation))
             }
@@ -332,7 +333,7 @@ fn run_surface(a: &RenderArgs) -> Result<RenderSummary> {
     } else {
         None
     };
-    let mesh = selvedge_surface::SheetMesh::new(&baked, map.as_ref());
+    let mesh = selvedge_surface::SheetMesh::new(&baked, &layout, map.as_ref());
     let mut printed = Ok(());
     let done = selvedge_display::headless::render_frames(
         &cams.frames,
