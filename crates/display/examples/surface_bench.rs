@@ -147,10 +147,17 @@ fn measure(
     // reference pipeline's f32 view with its readback.
     let display = gpu.display.target(ctx, base.width, base.height).unwrap_or_else(|e| panic!("{e}"));
     let reference = gpu.reference.target(ctx, base.width, base.height).unwrap_or_else(|e| panic!("{e}"));
+    // Warm-up: lavapipe compiles a pipeline at its first draw, so each one this motion
+    // uses (at rest, and deformed when pressing) draws once untimed.
     let mut def = GpuDeformation::of_sheet(ctx, &baked.rest, None).unwrap_or_else(|e| panic!("{e}"));
-    gpu.display.draw(ctx, sheet, &def, &display, &cams[0]).unwrap_or_else(|e| panic!("{e}"));
-    gpu.reference.draw(ctx, sheet, &def, &reference, &cams[0]).unwrap_or_else(|e| panic!("{e}"));
-    ctx.wait().unwrap_or_else(|e| panic!("{e}"));
+    let warm = deformed.then(|| baked.rest.deform(&fields[frames - 1], "press").unwrap_or_else(|e| panic!("{e}")));
+    for map in [None, warm.as_ref()] {
+        def.update_sheet(ctx, &baked.rest, map).unwrap_or_else(|e| panic!("{e}"));
+        gpu.display.draw(ctx, sheet, &def, &display, &cams[0]).unwrap_or_else(|e| panic!("{e}"));
+        gpu.reference.draw(ctx, sheet, &def, &reference, &cams[0]).unwrap_or_else(|e| panic!("{e}"));
+        ctx.wait().unwrap_or_else(|e| panic!("{e}"));
+    }
+    def.update_sheet(ctx, &baked.rest, None).unwrap_or_else(|e| panic!("{e}"));
     let (mut draw_ms, mut read_ms) = (Vec::new(), Vec::new());
     let (mut agreement, mut display_agreement) = (f64::INFINITY, f64::INFINITY);
     for ((cam, u), cpu) in cams.iter().zip(&fields).zip(&cpu_views) {

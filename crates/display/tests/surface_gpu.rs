@@ -1,6 +1,6 @@
 //! The baked surface on wgpu's render pipeline against selvedge-surface's CPU reference:
 //! the same sheet, at rest and deformed, from frontal, oblique and grazing views, ≥ 45 dB
-//! (measured 88–91 dB, 61.6 at grazing where the half-float τ is divided by cos θ),
+//! (measured 88–91 dB, 53 at grazing pressed where the silhouette is edge-on),
 //! and the same hit distances (the vertex stage puts every node where the CPU mesh has
 //! it). Runs on whatever Vulkan adapter there is — lavapipe in CI; no adapter is a
 //! failure that says how to install one, never a skip.

@@ -3,7 +3,7 @@
 //! [`GpuDeformation`] of the sheet, rewritten in place per frame), coloured in the
 //! fragment stage from the texels (half floats in a texture array, one layer per SH
 //! coefficient, bilinear in the sampler). The same maths as selvedge-surface's CPU
-//! reference (`render_baked`), to ≥ 45 dB (88–91 dB measured; 62 dB at grazing).
+//! reference (`render_baked`), to ≥ 45 dB (88–91 dB measured; 53 dB at grazing pressed).
 
 use bytemuck::Zeroable;
 use selvedge_core::render::RenderedView;
