@@ -36,7 +36,8 @@ struct SurfaceParams {
     // SH coefficients per channel; a lit bake (1) or a radiance one (0).
     sh_coeffs: u32,
     lit: u32,
-    _pad0: u32,
+    // Layer 0's alpha is the transmittance e^(−τ) (1: 8-bit texels) or τ (0).
+    transmittance: u32,
     _pad1: u32,
     // A lit bake's SH2 lighting, rgb per coefficient (w unused).
     lighting: array<vec4<f32>, 9>,
@@ -49,11 +50,16 @@ struct SurfaceParams {
     // What `fs_display` composites the sheet over.
     background: vec3<f32>,
     _pad5: f32,
+    // How a stored texel decodes, per layer: value = stored × scale + offset (half-float
+    // texels: 1 and 0; 8-bit ones: each layer's and channel's range).
+    texel_scale: array<vec4<f32>, 16>,
+    texel_offset: array<vec4<f32>, 16>,
 }
 
 @group(0) @binding(0) var<uniform> surface: SurfaceParams;
 // The texels: layer k holds SH coefficient k's rgb per node (texel (i, j) is node (i, j)),
-// layer 0's alpha the optical depth τ; half floats, sampled bilinearly by `texel_sampler`
+// layer 0's alpha τ (half floats) or e^(−τ) (8-bit); either
+// (decoded by `texel_scale` and `texel_offset`), sampled bilinearly by `texel_sampler`
 // (the CPU reference's bilinear interpolation). The mesh's nodes carry their own heights;
 // `heights` holds every texel's, for the parallax step.
 @group(0) @binding(1) var texels: texture_2d_array<f32>;

@@ -118,9 +118,10 @@ fn parallax(s: f32, t: f32, dir_c: vec3<f32>, mesh_height: f32) -> vec2<f32> {
     return vec2<f32>(s, t) + shift;
 }
 
-// Coefficient record `k` at texture coordinates `uv` (rgb; τ in w for k = 0).
+// Coefficient record `k` at texture coordinates `uv`, decoded (rgb; for k = 0, τ or the
+// transmittance e^(−τ) in w, as `surface.transmittance` says).
 fn coefficient(uv: vec2<f32>, k: u32) -> vec4<f32> {
-    return textureSampleLevel(texels, texel_sampler, uv, k, 0.0);
+    return textureSampleLevel(texels, texel_sampler, uv, k, 0.0) * surface.texel_scale[k] + surface.texel_offset[k];
 }
 
 // The SH series of the colour at unit direction `d` (field/sh.rs sh_degree4's basis),
@@ -173,11 +174,16 @@ fn shade_fragment(in: VertexOut) -> vec4<f32> {
     // The texels where the ray meets the bake, bilinear.
     let st = parallax(in.material.x, in.material.y, dir_c, in.height);
     let q = texel_uv(st.x, st.y);
-    let tau = coefficient(q, 0u).w;
+    // 1 − e^(−τ/cos), from τ or from T₀ = e^(−τ) as 1 − T₀^(1/cos).
+    let w = coefficient(q, 0u).w;
+    var tau_n = w;
+    if surface.transmittance == 1u {
+        tau_n = -log(max(w, 1e-30));
+    }
     var rgb = sh_colour(q, dir_c);
     rgb = clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0));
     let cos_n = max(abs(dot(dir_c, surface.normal)), surface.min_cos);
-    let alpha = clamp(1.0 - exp(-tau / cos_n), 0.0, 1.0);
+    let alpha = clamp(1.0 - exp(-tau_n / cos_n), 0.0, 1.0);
     if surface.lit == 1u && moved {
         rgb = reshade(rgb, n_rest, dir_c, n_now, d);
     }

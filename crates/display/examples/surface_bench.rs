@@ -15,7 +15,9 @@ use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::psnr;
 use selvedge_core::model::NerfModel;
 use selvedge_core::render::{RenderOptions, RenderedView};
-use selvedge_display::gpu::{GpuBakedSheet, GpuContext, GpuDeformation, GpuSurfaceRenderer, SurfaceOutput};
+use selvedge_display::gpu::{
+    GpuBakedSheet, GpuContext, GpuDeformation, GpuSurfaceRenderer, SurfaceOutput, TexelPrecision,
+};
 use selvedge_surface::{file, render_mesh, BakedSheet, MeshLayout, SheetMesh, SurfaceOptions};
 use selvedge_types::camera::Camera;
 use selvedge_types::scene::DisplacementField;
@@ -88,6 +90,7 @@ fn scaled(field: &DisplacementField, f: f64) -> DisplacementField {
 struct Row {
     cpu: (f64, f64),
     gpu_draw: (f64, f64),
+    gpu_draw_half: (f64, f64),
     gpu_read: (f64, f64),
     nerf: Option<(f64, f64)>,
     agreement: f64,
@@ -100,6 +103,8 @@ struct Gpu<'a> {
     reference: &'a GpuSurfaceRenderer,
     display: &'a GpuSurfaceRenderer,
     sheet: &'a GpuBakedSheet,
+    /// The same sheet with 8-bit texels, for the display output.
+    display_sheet: &'a GpuBakedSheet,
     layout: &'a MeshLayout,
 }
 
@@ -120,7 +125,7 @@ fn measure(
     rest: &RestSheet,
     gpu: &Gpu<'_>,
 ) -> Row {
-    let (ctx, sheet) = (gpu.ctx, gpu.sheet);
+    let (ctx, sheet, display_sheet) = (gpu.ctx, gpu.sheet, gpu.display_sheet);
     let clock = MonotonicClock::new();
     let sheet_spec = baked.rest.sheet();
     let centre = baked.rest.world_from_material(0.5 * sheet_spec.width_m, 0.5 * sheet_spec.height_m, 0.0).as_vec3();
@@ -153,12 +158,13 @@ fn measure(
     let warm = deformed.then(|| baked.rest.deform(&fields[frames - 1], "press").unwrap_or_else(|e| panic!("{e}")));
     for map in [None, warm.as_ref()] {
         def.update_sheet(ctx, &baked.rest, map).unwrap_or_else(|e| panic!("{e}"));
+        gpu.display.draw(ctx, display_sheet, &def, &display, &cams[0]).unwrap_or_else(|e| panic!("{e}"));
         gpu.display.draw(ctx, sheet, &def, &display, &cams[0]).unwrap_or_else(|e| panic!("{e}"));
         gpu.reference.draw(ctx, sheet, &def, &reference, &cams[0]).unwrap_or_else(|e| panic!("{e}"));
         ctx.wait().unwrap_or_else(|e| panic!("{e}"));
     }
     def.update_sheet(ctx, &baked.rest, None).unwrap_or_else(|e| panic!("{e}"));
-    let (mut draw_ms, mut read_ms) = (Vec::new(), Vec::new());
+    let (mut draw_ms, mut half_ms, mut read_ms) = (Vec::new(), Vec::new(), Vec::new());
     let (mut agreement, mut display_agreement) = (f64::INFINITY, f64::INFINITY);
     for ((cam, u), cpu) in cams.iter().zip(&fields).zip(&cpu_views) {
         let t0 = clock.now();
@@ -166,9 +172,16 @@ fn measure(
             let m = baked.rest.deform(u, "press").unwrap_or_else(|e| panic!("{e}"));
             def.update_sheet(ctx, &baked.rest, Some(&m)).unwrap_or_else(|e| panic!("{e}"));
         }
+        let moved_ms = clock.now().seconds_since(t0) * 1e3;
+        // The display output from half-float texels, then from 8-bit ones (the image kept).
+        let t_half = clock.now();
         gpu.display.draw(ctx, sheet, &def, &display, cam).unwrap_or_else(|e| panic!("{e}"));
         ctx.wait().unwrap_or_else(|e| panic!("{e}"));
-        draw_ms.push(clock.now().seconds_since(t0) * 1e3);
+        half_ms.push(moved_ms + clock.now().seconds_since(t_half) * 1e3);
+        let t_byte = clock.now();
+        gpu.display.draw(ctx, display_sheet, &def, &display, cam).unwrap_or_else(|e| panic!("{e}"));
+        ctx.wait().unwrap_or_else(|e| panic!("{e}"));
+        draw_ms.push(moved_ms + clock.now().seconds_since(t_byte) * 1e3);
         let t1 = clock.now();
         gpu.reference.draw(ctx, sheet, &def, &reference, cam).unwrap_or_else(|e| panic!("{e}"));
         let v = reference.read(ctx).unwrap_or_else(|e| panic!("{e}"));
@@ -198,6 +211,7 @@ fn measure(
     Row {
         cpu: stats(&cpu_ms),
         gpu_draw: stats(&draw_ms),
+        gpu_draw_half: stats(&half_ms),
         gpu_read: stats(&read_ms),
         nerf,
         agreement,
@@ -238,26 +252,35 @@ fn main() {
         },
     };
     let sheet = GpuBakedSheet::upload(&ctx, &baked, &layout).unwrap_or_else(|e| panic!("{e}"));
+    let display_sheet =
+        GpuBakedSheet::upload_with(&ctx, &baked, &layout, TexelPrecision::Byte).unwrap_or_else(|e| panic!("{e}"));
     let upload_ms = clock.now().seconds_since(t0) * 1e3;
-    let gpu = Gpu { ctx: &ctx, reference: &reference, display: &display, sheet: &sheet, layout: &layout };
+    let gpu = Gpu {
+        ctx: &ctx,
+        reference: &reference,
+        display: &display,
+        sheet: &sheet,
+        display_sheet: &display_sheet,
+        layout: &layout,
+    };
     let (nx, ny) = layout.size();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     println!("### Surface renderer frame times (ms, mean ± std over {frames} frames; FPS in brackets)\n");
     println!(
         "CPU: the reference renderer, rayon on {threads} threads (the mesh rebuilt per frame when it moves). \
-         GPU: {} — *display* is the frame drawn into an 8-bit image over the background up to the \
-         GPU's finish (what a window presents), *reference + readback* the f32 straight-alpha view \
-         and hit distances copied to the host (what tests and picking read). NeRF: the CPU reference \
+         GPU: {} — *display* is the frame drawn from 8-bit (or half-float) texels into an 8-bit image over \
+         the background up to the GPU's finish (what a window presents), the deformation's upload included, *reference + readback* the f32 straight-alpha view \
+         from half-float texels and hit distances copied to the host (what tests and picking read). NeRF: the CPU reference \
          renderer on the first frames of the same motion. Texels {}×{}, SH degree {}, mesh {nx}×{ny} \
-         nodes ({} triangles), sheet upload {upload_ms:.0} ms (once).\n",
+         nodes ({} triangles), sheet upload {upload_ms:.0} ms (once, both precisions).\n",
         ctx.adapter().name,
         baked.grid.nu,
         baked.grid.nv,
         baked.sh_degree,
         2 * (nx - 1) * (ny - 1)
     );
-    println!("| size | motion | surface, CPU | surface, GPU display | surface, GPU reference + readback | NeRF, CPU | GPU vs CPU: reference / display (worst) |");
-    println!("|---|---|---:|---:|---:|---:|---:|");
+    println!("| size | motion | surface, CPU | GPU display, 8-bit texels | GPU display, half texels | GPU reference + readback | NeRF, CPU | GPU vs CPU: reference / display (worst) |");
+    println!("|---|---|---:|---:|---:|---:|---:|---:|");
     for &size in &sizes {
         let base = cams.frames[0].camera.resized(size, size);
         let nerf_frames = match size {
@@ -269,10 +292,11 @@ fn main() {
             let r = measure(motion, &base, frames, nerf_frames, &baked, &field, &model, &rest, &gpu);
             let cell = |(m, s): (f64, f64)| format!("{m:.1} ± {s:.1} ({:.0})", 1e3 / m);
             println!(
-                "| {size}² | {} | {} | {} | {} | {} | {:.1} / {:.1} dB |",
+                "| {size}² | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} dB |",
                 motion.name(),
                 cell(r.cpu),
                 cell(r.gpu_draw),
+                cell(r.gpu_draw_half),
                 cell(r.gpu_read),
                 r.nerf.map_or("—".into(), |(m, s)| format!("{m:.0} ± {s:.0} ({:.2})", 1e3 / m)),
                 r.agreement,

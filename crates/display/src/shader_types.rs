@@ -83,8 +83,8 @@ pub struct SurfaceParams {
     pub sh_coeffs: u32,
     /// A lit bake (1) or a radiance one (0).
     pub lit: u32,
-    /// Unused.
-    pub _pad0: u32,
+    /// Layer 0's alpha holds the transmittance e^(−τ) (1, 8-bit texels) or τ (0).
+    pub transmittance: u32,
     /// Unused.
     pub _pad1: u32,
     /// The lighting's SH2 coefficients (rgb, w unused).
@@ -101,6 +101,11 @@ pub struct SurfaceParams {
     pub background: [f32; 3],
     /// Unused.
     pub _pad5: f32,
+    /// Per texel layer: what a sampled value is multiplied by (rgb; transmittance in
+    /// layer 0's w).
+    pub texel_scale: [[f32; 4]; 16],
+    /// Per texel layer: what is then added.
+    pub texel_offset: [[f32; 4]; 16],
 }
 
 /// What the render kernel is called in messages about the joined module.
@@ -486,7 +491,7 @@ mod tests {
     fn surface_params_mirror_matches_the_wgsl_struct() {
         let module = parse(SURFACE_WGSL, SURFACE_WGSL_PATH);
         let rust = members!(SurfaceParams; view_proj, eye, deformed, grid_min, grid_max, grid_nu, grid_nv,
-            _pad2, _pad3, normal, min_cos, sh_coeffs, lit, _pad0, _pad1, lighting, s_axis, parallax_limit, t_axis, parallax_min_cos, background, _pad5);
+            _pad2, _pad3, normal, min_cos, sh_coeffs, lit, transmittance, _pad1, lighting, s_axis, parallax_limit, t_axis, parallax_min_cos, background, _pad5, texel_scale, texel_offset);
         check_struct(&module, "SurfaceParams", std::mem::size_of::<SurfaceParams>(), &rust);
         // The deformation's uniform is the render kernel's, joined from the same file.
         let deform = members!(DeformParams; origin, band, axes, sheet_width, sheet_height, edge_margin,

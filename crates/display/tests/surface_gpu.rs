@@ -10,7 +10,9 @@ use selvedge_core::appearance::SheetLighting;
 use selvedge_core::deform::RestSheet;
 use selvedge_core::metrics::psnr;
 use selvedge_core::render::RenderedView;
-use selvedge_display::gpu::{GpuBakedSheet, GpuContext, GpuDeformation, GpuSurfaceRenderer, SurfaceOutput};
+use selvedge_display::gpu::{
+    GpuBakedSheet, GpuContext, GpuDeformation, GpuSurfaceRenderer, SurfaceOutput, TexelPrecision,
+};
 use selvedge_surface::sheet::sh_coefficients;
 use selvedge_surface::{render_baked, render_mesh, BakedSheet, MeshLayout, SheetMesh, SurfaceOptions, TexelGrid};
 use selvedge_types::camera::Camera;
@@ -137,10 +139,10 @@ fn gpu_surface_matches_the_cpu_reference() {
     }
 }
 
-/// The display pipeline draws what the reference does, composited: its 8-bit image over
-/// the background matches the CPU reference composited and rounded the same way, at rest
-/// and pressed, grazing included; a display target refuses the f32 readback. (The ≥ 45 dB
-/// agreement of the maths is the reference pipeline's test above.)
+/// The display pipeline draws what the reference does, composited: its 8-bit image (from
+/// 8-bit texels) over the background matches the CPU reference composited and rounded
+/// the same way, at rest and pressed, grazing included; a display target refuses the f32
+/// readback. (The ≥ 45 dB agreement of the maths is the reference pipeline's test above.)
 #[test]
 fn the_display_pipeline_shows_the_reference_over_its_background() {
     let ctx = context();
@@ -150,7 +152,8 @@ fn the_display_pipeline_shows_the_reference_over_its_background() {
     let baked = sheet(1, true);
     let u = press();
     let layout = MeshLayout::for_sheet(&baked, Some([u.nx(), u.ny()]));
-    let gpu = GpuBakedSheet::upload(&ctx, &baked, &layout).unwrap_or_else(|e| panic!("{e}"));
+    // The display's own texels: 8 bits over each layer's range.
+    let gpu = GpuBakedSheet::upload_with(&ctx, &baked, &layout, TexelPrecision::Byte).unwrap_or_else(|e| panic!("{e}"));
     let map = baked.rest.deform(&u, "press").expect("map");
     let still = GpuDeformation::of_sheet(&ctx, &baked.rest, None).unwrap_or_else(|e| panic!("{e}"));
     let pressed = GpuDeformation::of_sheet(&ctx, &baked.rest, Some(&map)).unwrap_or_else(|e| panic!("{e}"));
@@ -176,7 +179,8 @@ fn the_display_pipeline_shows_the_reference_over_its_background() {
             let p = psnr(&shown, &want).expect("psnr");
             eprintln!("display, {name} {what}: {p:.1} dB");
             // Both sides rounded to 8 bits (a pixel off by one step where they round apart)
-            // and, edge-on, the f32 silhouette: 53–55 dB measured, 46 at grazing pressed.
+            // and the texels to 8 bits; edge-on, the f32 silhouette: 48–52 dB measured, 46 at
+            // grazing pressed.
             assert!(p >= 42.0, "{name} {what}: display vs CPU {p:.2} dB < 42");
         }
         assert!(target.read(&ctx).is_err(), "a display target has no f32 view to read");

@@ -20,4 +20,4 @@ pub use executor::GpuExecutor;
 pub use model::GpuModel;
 pub(crate) use renderer::read_bytes;
 pub use renderer::{FrameTarget, GpuRenderer};
-pub use surface::{view_projection, GpuBakedSheet, GpuSurfaceRenderer, SurfaceOutput, SurfaceTarget};
+pub use surface::{view_projection, GpuBakedSheet, GpuSurfaceRenderer, SurfaceOutput, SurfaceTarget, TexelPrecision};

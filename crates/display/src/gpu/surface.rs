@@ -19,8 +19,89 @@ use super::deformation::GpuDeformation;
 use super::renderer::read_bytes;
 use crate::shader_types::{SurfaceParams, SURFACE_WGSL, SURFACE_WGSL_PATH};
 
-/// The texels: half-float RGBA, filterable (sampled bilinearly in one operation).
-const TEXEL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+/// Most texel layers (SH coefficients) the shader's scale and offset tables hold.
+const MAX_LAYERS: usize = 16;
+
+/// How the texels are stored on the GPU (both filterable, sampled bilinearly in one
+/// operation; decoded as stored × scale + offset per layer and channel).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TexelPrecision {
+    /// Half floats: the bake's values to three significant digits (the reference output).
+    Half,
+    /// 8 bits per value over each layer's and channel's range: half the memory and the
+    /// filtering fast path of a software rasteriser, within half a step of the range
+    /// (1/510 of the colour's), below an 8-bit display's own rounding (the display output).
+    Byte,
+}
+
+impl TexelPrecision {
+    fn format(self) -> wgpu::TextureFormat {
+        match self {
+            TexelPrecision::Half => wgpu::TextureFormat::Rgba16Float,
+            TexelPrecision::Byte => wgpu::TextureFormat::Rgba8Unorm,
+        }
+    }
+}
+
+/// The texel layers in `precision`'s bytes, layer-major (layer k: coefficient k's rgb
+/// per node; in layer 0's alpha the optical depth τ in half floats, interpolated as the
+/// CPU reference interpolates it, or the transmittance e^(−τ) in 8 bits, whose range is
+/// [0, 1] however opaque the sheet), and the per-layer scale and offset that decode what
+/// the sampler returns.
+fn encode_texels(sheet: &BakedSheet, precision: TexelPrecision) -> (Vec<u8>, Vec<[f32; 4]>, Vec<[f32; 4]>) {
+    let m = sheet.coefficients();
+    let n = sheet.grid.len();
+    let value = |k: usize, node: usize, c: usize| -> f32 {
+        if c < 3 {
+            sheet.colour[node * 3 * m + 3 * k + c]
+        } else if k == 0 && precision == TexelPrecision::Byte {
+            (-sheet.tau[node]).exp()
+        } else if k == 0 {
+            sheet.tau[node]
+        } else {
+            0.0
+        }
+    };
+    match precision {
+        TexelPrecision::Half => {
+            let mut halves: Vec<u16> = Vec::with_capacity(n * 4 * m);
+            for k in 0..m {
+                for node in 0..n {
+                    halves.extend((0..4).map(|c| half::f16::from_f32(value(k, node, c)).to_bits()));
+                }
+            }
+            (bytemuck::cast_slice(&halves).to_vec(), vec![[1.0; 4]; m], vec![[0.0; 4]; m])
+        }
+        TexelPrecision::Byte => {
+            let (mut scale, mut offset) = (vec![[0f32; 4]; m], vec![[0f32; 4]; m]);
+            for k in 0..m {
+                for c in 0..4 {
+                    let (lo, hi) = (0..n).fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), node| {
+                        let v = value(k, node, c);
+                        (lo.min(v), hi.max(v))
+                    });
+                    // The sampler returns stored / 255: the range is the scale.
+                    offset[k][c] = if lo.is_finite() { lo } else { 0.0 };
+                    scale[k][c] = if hi > lo { hi - lo } else { 0.0 };
+                }
+            }
+            let mut bytes = Vec::with_capacity(n * 4 * m);
+            for k in 0..m {
+                for node in 0..n {
+                    bytes.extend((0..4).map(|c| {
+                        let range = scale[k][c];
+                        if range > 0.0 {
+                            ((value(k, node, c) - offset[k][c]) / range * 255.0).round().clamp(0.0, 255.0) as u8
+                        } else {
+                            0
+                        }
+                    }));
+                }
+            }
+            (bytes, scale, offset)
+        }
+    }
+}
 /// The baked heights: half floats, filterable.
 const HEIGHT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R16Float;
 /// Colour target: straight-alpha RGBA, f32 (read back exactly).
@@ -85,26 +166,34 @@ pub struct SurfaceTarget {
 
 impl GpuBakedSheet {
     /// Uploads `sheet` (checked: every texture matches its lattice) with its mesh on
-    /// `layout`'s lines ([`MeshLayout::for_sheet`], for the fields it will be shown under).
+    /// `layout`'s lines ([`MeshLayout::for_sheet`], for the fields it will be shown under)
+    /// and half-float texels.
     pub fn upload(ctx: &GpuContext, sheet: &BakedSheet, layout: &MeshLayout) -> Result<Self, GpuError> {
+        Self::upload_with(ctx, sheet, layout, TexelPrecision::Half)
+    }
+
+    /// [`Self::upload`] with the texels stored in `precision`.
+    pub fn upload_with(
+        ctx: &GpuContext,
+        sheet: &BakedSheet,
+        layout: &MeshLayout,
+        precision: TexelPrecision,
+    ) -> Result<Self, GpuError> {
         sheet.check().map_err(GpuError::Model)?;
         let m = sheet.coefficients();
         let (nu, nv) = (sheet.grid.nu as u32, sheet.grid.nv as u32);
         let max = ctx.limits.max_texture_dimension_2d;
+        if m > MAX_LAYERS {
+            return Err(GpuError::Model(format!(
+                "the bake has {m} SH coefficients; the surface shader takes at most {MAX_LAYERS} (degree 3)"
+            )));
+        }
         if nu > max || nv > max || m as u32 > ctx.limits.max_texture_array_layers {
             return Err(GpuError::Model(format!(
                 "the bake's {nu}×{nv} texels exceed the adapter's {max}-texel textures; bake with fewer --texels-per-m"
             )));
         }
-        // Layer k: coefficient k's rgb per node, τ in layer 0's alpha; half floats.
-        let mut halves: Vec<u16> = Vec::with_capacity(sheet.grid.len() * 4 * m);
-        for k in 0..m {
-            for node in 0..sheet.grid.len() {
-                let c = &sheet.colour[node * 3 * m + 3 * k..node * 3 * m + 3 * k + 3];
-                let w = if k == 0 { sheet.tau[node] } else { 0.0 };
-                halves.extend([c[0], c[1], c[2], w].map(|v| half::f16::from_f32(v).to_bits()));
-            }
-        }
+        let (texel_bytes, scale, offset) = encode_texels(sheet, precision);
         let texels = ctx.device.create_texture_with_data(
             &ctx.queue,
             &wgpu::TextureDescriptor {
@@ -113,12 +202,12 @@ impl GpuBakedSheet {
                 mip_level_count: 1,
                 sample_count: 1,
                 dimension: wgpu::TextureDimension::D2,
-                format: TEXEL_FORMAT,
+                format: precision.format(),
                 usage: wgpu::TextureUsages::TEXTURE_BINDING,
                 view_formats: &[],
             },
             wgpu::util::TextureDataOrder::LayerMajor,
-            bytemuck::cast_slice(&halves),
+            &texel_bytes,
         );
         let height_halves: Vec<u16> = sheet.height.iter().map(|&h| half::f16::from_f32(h).to_bits()).collect();
         let heights = ctx.device.create_texture_with_data(
@@ -183,6 +272,9 @@ impl GpuBakedSheet {
             t_axis: spec.t_axis.map(|v| v as f32),
             parallax_limit: (MAX_PARALLAX_TEXELS * gs.min(gt)) as f32,
             parallax_min_cos: PARALLAX_MIN_COS as f32,
+            transmittance: u32::from(precision == TexelPrecision::Byte),
+            texel_scale: std::array::from_fn(|k| scale.get(k).copied().unwrap_or([0.0; 4])),
+            texel_offset: std::array::from_fn(|k| offset.get(k).copied().unwrap_or([0.0; 4])),
             ..Zeroable::zeroed()
         };
         Ok(GpuBakedSheet {

@@ -123,11 +123,11 @@ enum Drawn<'a> {
         /// The fabric's deformation, if one is shown.
         deformation: Option<GpuDeformation>,
         render: RenderOptions,
-        cache: RayCache,
+        cache: Box<RayCache>,
     },
     Surface {
         renderer: Box<GpuSurfaceRenderer>,
-        sheet: GpuBakedSheet,
+        sheet: Box<GpuBakedSheet>,
         deformation: GpuDeformation,
         target: SurfaceTarget,
     },
@@ -439,7 +439,7 @@ pub fn show(
     let deformation = deformed.map(|s| GpuDeformation::upload(ctx, s)).transpose()?;
     let target = renderer.target(ctx, camera.width, camera.height)?;
     let rig = CameraRig::about(*camera, model.aabb.center());
-    let cache = RayCache::new(camera.width, camera.height);
+    let cache = Box::new(RayCache::new(camera.width, camera.height));
     let drawn = Drawn::Nerf { renderer, model, gpu, deformation, render: *render, cache };
     run_window(ctx, drawn, rig, &target, opts)
 }
@@ -469,7 +469,8 @@ pub fn show_surface(
     let s = sheet.rest.sheet();
     let centre = sheet.rest.world_from_material(0.5 * s.width_m, 0.5 * s.height_m, 0.0).as_vec3();
     let rig = CameraRig::about(*camera, centre);
-    let drawn = Drawn::Surface { renderer: Box::new(renderer), sheet: uploaded, deformation, target: drawn_target };
+    let drawn =
+        Drawn::Surface { renderer: Box::new(renderer), sheet: Box::new(uploaded), deformation, target: drawn_target };
     run_window(ctx, drawn, rig, &target, opts)
 }
 
