@@ -24,10 +24,17 @@ pub fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
 
 /// Prints an evaluation as a table: one line per view, then the means.
 pub fn print_eval(report: &selvedge_core::metrics::EvalReport) {
+    let lpips = |l: Option<f64>| l.map(|l| format!("  LPIPS {l:.4}")).unwrap_or_default();
     for v in &report.views {
-        println!("{:<24} PSNR {:6.2} dB  SSIM {:.4}", v.name, v.psnr_db, v.ssim);
+        println!("{:<24} PSNR {:6.2} dB  SSIM {:.4}{}", v.name, v.psnr_db, v.ssim, lpips(v.lpips));
     }
-    println!("mean over {} views: PSNR {:.2} dB, SSIM {:.4}", report.views.len(), report.psnr_db, report.ssim);
+    println!(
+        "mean over {} views: PSNR {:.2} dB, SSIM {:.4}{}",
+        report.views.len(),
+        report.psnr_db,
+        report.ssim,
+        lpips(report.lpips)
+    );
 }
 
 /// Prints a moved-region report's summary line.

@@ -104,7 +104,8 @@ fn one_euro_filter_streams_csv() {
 
 /// `eval --gt DIR --pred DIR` on the shared metric pairs (`NAME_a.png` as ground truth,
 /// `NAME_b.png` as prediction, copied under one name into two folders) gives
-/// scikit-image's PSNR to 0.01 dB and SSIM to 1e-4 for every pair, per view in the JSON.
+/// scikit-image's PSNR to 0.01 dB and SSIM to 1e-4 and the reference LPIPS to 0.005 for
+/// every pair, per view in the JSON (LPIPS weights from `cargo xtask fetch-lpips`).
 #[test]
 fn eval_of_two_folders_matches_the_reference_metrics() {
     let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/metrics");
@@ -138,7 +139,25 @@ fn eval_of_two_folders_matches_the_reference_metrics() {
         // Identical images (null in the reference) are capped at 100 dB in reports.
         let want_psnr = p["psnr_db"].as_f64().unwrap_or(100.0);
         assert!((psnr - want_psnr).abs() < 0.01, "{name}: PSNR {psnr} vs {want_psnr}");
+        let (lpips, want_lpips) = (v["lpips"].as_f64().expect("lpips"), p["lpips_alex"].as_f64().expect("lpips"));
+        assert!((lpips - want_lpips).abs() <= 0.005, "{name}: LPIPS {lpips} vs {want_lpips}");
     }
+    let mean = views.iter().filter_map(|v| v["lpips"].as_f64()).sum::<f64>() / views.len() as f64;
+    assert!(out["lpips"].as_f64().is_some_and(|l| (l - mean).abs() < 1e-12), "{out}");
+    // Without weights, eval says how to get them; --no-lpips scores without them.
+    let missing = Command::new(env!("CARGO_BIN_EXE_selvedge"))
+        .args(["eval", "--gt", s(&gt), "--pred", s(&pred), "--lpips-weights", "/nonexistent/alex.safetensors"])
+        .output()
+        .expect("run selvedge");
+    let err = String::from_utf8_lossy(&missing.stderr);
+    assert!(
+        !missing.status.success() && err.contains("cargo xtask fetch-lpips") && err.contains("--no-lpips"),
+        "{err}"
+    );
+    let bare: serde_json::Value =
+        serde_json::from_str(&selvedge(&["eval", "--gt", s(&gt), "--pred", s(&pred), "--no-lpips", "--json"]))
+            .expect("eval JSON");
+    assert!(bare["lpips"].is_null() && bare["views"][0]["lpips"].is_null(), "{bare}");
     // A ground truth without its prediction is an error naming the file.
     std::fs::remove_file(pred.join("blur.png")).expect("rm");
     let bad = Command::new(env!("CARGO_BIN_EXE_selvedge"))

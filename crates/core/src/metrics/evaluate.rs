@@ -1,5 +1,6 @@
 //! Scoring rendered views: every view of a dataset split, or two folders of same-named
-//! PNGs, against its ground truth by PSNR and SSIM (`selvedge eval`, DESIGN §8).
+//! PNGs, against its ground truth by PSNR, SSIM and (given the weights) LPIPS
+//! (`selvedge eval`, DESIGN §8).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -7,11 +8,11 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::{psnr, ssim, MetricError, PSNR_CAP_DB};
+use super::{psnr, ssim, Lpips, MetricError, PSNR_CAP_DB};
 use crate::dataset::Dataset;
 use crate::rgba::{RgbaError, RgbaImage};
 
-/// PSNR and SSIM of one view.
+/// PSNR, SSIM and LPIPS of one view.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ViewScore {
     /// The view's name: basename of its `file_path` without extension.
@@ -20,16 +21,22 @@ pub struct ViewScore {
     pub psnr_db: f64,
     /// SSIM in [−1, 1].
     pub ssim: f64,
+    /// LPIPS (AlexNet, v0.1 heads); `None` (null) when scored without the network.
+    #[serde(default)]
+    pub lpips: Option<f64>,
 }
 
 /// The result of `selvedge eval`, serialised exactly as DESIGN §8 specifies:
-/// `{"psnr_db": mean, "ssim": mean, "views": [{"name", "psnr_db", "ssim"}]}`.
+/// `{"psnr_db": mean, "ssim": mean, "lpips": mean, "views": [{"name", "psnr_db", "ssim", "lpips"}]}`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
     /// Mean over views of the (capped) per-view PSNR, in dB.
     pub psnr_db: f64,
     /// Mean over views of the per-view SSIM.
     pub ssim: f64,
+    /// Mean over views of the per-view LPIPS; `None` (null) when scored without it.
+    #[serde(default)]
+    pub lpips: Option<f64>,
     /// Per-view scores in the split's frame order.
     pub views: Vec<ViewScore>,
 }
@@ -135,10 +142,15 @@ pub fn score_images(truth: &RgbaImage, pred: &RgbaImage, background: [f32; 3]) -
 }
 
 /// Scores every frame of `dataset` against `pred_dir/<name>.png` (as `selvedge render`
-/// writes them): prediction and ground truth are composited on `background`, then PSNR
-/// and SSIM are computed per view (views in parallel) and averaged. PSNR of an exact
-/// match is stored as [`PSNR_CAP_DB`] so that the report stays valid JSON.
-pub fn evaluate_split(dataset: &Dataset, pred_dir: &Path, background: [f32; 3]) -> Result<EvalReport, EvalError> {
+/// writes them): prediction and ground truth are composited on `background`, then PSNR,
+/// SSIM and, with `lpips`, LPIPS are computed per view (views in parallel) and averaged.
+/// PSNR of an exact match is stored as [`PSNR_CAP_DB`] so that the report stays valid JSON.
+pub fn evaluate_split(
+    dataset: &Dataset,
+    pred_dir: &Path,
+    background: [f32; 3],
+    lpips: Option<&Lpips>,
+) -> Result<EvalReport, EvalError> {
     if dataset.frames.is_empty() {
         return Err(EvalError::NoViews { dir: dataset.dir.clone(), split: dataset.split.clone() });
     }
@@ -157,17 +169,23 @@ pub fn evaluate_split(dataset: &Dataset, pred_dir: &Path, background: [f32; 3]) 
         .par_iter()
         .map(|frame| {
             let pred_path = pred_dir.join(format!("{}.png", frame.name));
-            score_view(&frame.name, &frame.image, &frame.image_path, &pred_path, background)
+            score_view(&frame.name, &frame.image, &frame.image_path, &pred_path, background, lpips)
         })
         .collect();
     Ok(EvalReport::from_views(results.into_iter().collect::<Result<Vec<_>, _>>()?))
 }
 
 /// Scores two folders of same-named PNGs: every `*.png` in `gt_dir` (in name order)
-/// against the file of the same name in `pred_dir`, both composited on `background`.
-/// A view's name is its file name without `.png`. Files in `pred_dir` without a ground
-/// truth are ignored; a ground truth without a prediction is an error naming the file.
-pub fn evaluate_folders(gt_dir: &Path, pred_dir: &Path, background: [f32; 3]) -> Result<EvalReport, EvalError> {
+/// against the file of the same name in `pred_dir`, both composited on `background`, by
+/// PSNR, SSIM and (with `lpips`) LPIPS. A view's name is its file name without `.png`.
+/// Files in `pred_dir` without a ground truth are ignored; a ground truth without a
+/// prediction is an error naming the file.
+pub fn evaluate_folders(
+    gt_dir: &Path,
+    pred_dir: &Path,
+    background: [f32; 3],
+    lpips: Option<&Lpips>,
+) -> Result<EvalReport, EvalError> {
     let entries =
         std::fs::read_dir(gt_dir).map_err(|source| EvalError::ReadDir { dir: gt_dir.to_path_buf(), source })?;
     let mut names = Vec::new();
@@ -189,7 +207,7 @@ pub fn evaluate_folders(gt_dir: &Path, pred_dir: &Path, background: [f32; 3]) ->
             let truth_path = gt_dir.join(file);
             let truth =
                 RgbaImage::load_png(&truth_path).map_err(|source| EvalError::Truth { name: name.clone(), source })?;
-            score_view(name, &truth, &truth_path, &pred_dir.join(file), background)
+            score_view(name, &truth, &truth_path, &pred_dir.join(file), background, lpips)
         })
         .collect();
     Ok(EvalReport::from_views(results.into_iter().collect::<Result<Vec<_>, _>>()?))
@@ -203,6 +221,7 @@ fn score_view(
     truth_path: &Path,
     pred_path: &Path,
     background: [f32; 3],
+    lpips: Option<&Lpips>,
 ) -> Result<ViewScore, EvalError> {
     let pred =
         RgbaImage::load_png(pred_path).map_err(|source| EvalError::Prediction { name: name.to_string(), source })?;
@@ -214,18 +233,38 @@ fn score_view(
             truth_size: (truth.width, truth.height),
         });
     }
-    let (p, s) = score_images(truth, &pred, background)
-        .map_err(|source| EvalError::Metric { name: name.to_string(), source })?;
-    Ok(ViewScore { name: name.to_string(), psnr_db: p.min(PSNR_CAP_DB), ssim: s })
+    let metric = |source| EvalError::Metric { name: name.to_string(), source };
+    let (p, s) = score_images(truth, &pred, background).map_err(metric)?;
+    let lpips = match lpips {
+        Some(net) => Some(lpips_of_images(net, truth, &pred, background).map_err(metric)?),
+        None => None,
+    };
+    Ok(ViewScore { name: name.to_string(), psnr_db: p.min(PSNR_CAP_DB), ssim: s, lpips })
+}
+
+/// LPIPS of a prediction against a ground truth, both composited on the same background.
+pub fn lpips_of_images(
+    net: &Lpips,
+    truth: &RgbaImage,
+    pred: &RgbaImage,
+    background: [f32; 3],
+) -> Result<f64, MetricError> {
+    if (truth.width, truth.height) != (pred.width, pred.height) {
+        return Err(MetricError::LengthMismatch { a: truth.data.len(), b: pred.data.len() });
+    }
+    let (t, p) = (truth.composite(background), pred.composite(background));
+    net.distance(&t, &p, truth.width as usize, truth.height as usize)
 }
 
 impl EvalReport {
     /// The report of `views` (at least one): their means and the views themselves.
     fn from_views(views: Vec<ViewScore>) -> Self {
         let n = views.len().max(1) as f64;
+        let lpips = views.iter().map(|v| v.lpips).sum::<Option<f64>>().map(|s| s / n);
         EvalReport {
             psnr_db: views.iter().map(|v| v.psnr_db).sum::<f64>() / n,
             ssim: views.iter().map(|v| v.ssim).sum::<f64>() / n,
+            lpips,
             views,
         }
     }
@@ -280,7 +319,7 @@ mod tests {
         let pred = RgbaImage::from_rgb_f32(16, 12, &comp).expect("len");
         pred.save_png(&tmp.path().join("r_1.png")).expect("save");
 
-        let r = evaluate_split(&ds, tmp.path(), bg).expect("eval");
+        let r = evaluate_split(&ds, tmp.path(), bg, None).expect("eval");
         assert_eq!(r.views.len(), 2);
         assert_eq!((r.views[0].name.as_str(), r.views[0].psnr_db), ("r_0", PSNR_CAP_DB));
         assert!((r.views[0].ssim - 1.0).abs() < 1e-12);
@@ -298,18 +337,18 @@ mod tests {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
         let tmp = tempfile::tempdir().expect("tempdir");
         let ds = dataset(vec![("r_0", rgba_image(&mut rng, 16, 12))]);
-        let e = evaluate_split(&ds, tmp.path(), [0.0; 3]).expect_err("missing").to_string();
+        let e = evaluate_split(&ds, tmp.path(), [0.0; 3], None).expect_err("missing").to_string();
         assert!(e.contains("r_0") && e.contains("r_0.png"), "{e}");
         rgba_image(&mut rng, 12, 16).save_png(&tmp.path().join("r_0.png")).expect("save");
-        let e = evaluate_split(&ds, tmp.path(), [0.0; 3]).expect_err("size").to_string();
+        let e = evaluate_split(&ds, tmp.path(), [0.0; 3], None).expect_err("size").to_string();
         assert!(e.contains("12×16") && e.contains("16×12") && e.contains("gt/r_0.png"), "{e}");
         let small = dataset(vec![("s", rgba_image(&mut rng, 8, 8))]);
         rgba_image(&mut rng, 8, 8).save_png(&tmp.path().join("s.png")).expect("save");
-        let e = evaluate_split(&small, tmp.path(), [0.0; 3]).expect_err("small").to_string();
+        let e = evaluate_split(&small, tmp.path(), [0.0; 3], None).expect_err("small").to_string();
         assert!(e.contains("'s'") && e.contains("11×11"), "{e}");
         let dup = dataset(vec![("d", rgba_image(&mut rng, 16, 12)), ("d", rgba_image(&mut rng, 16, 12))]);
-        assert!(matches!(evaluate_split(&dup, tmp.path(), [0.0; 3]), Err(EvalError::DuplicateName { .. })));
-        assert!(matches!(evaluate_split(&dataset(vec![]), tmp.path(), [0.0; 3]), Err(EvalError::NoViews { .. })));
+        assert!(matches!(evaluate_split(&dup, tmp.path(), [0.0; 3], None), Err(EvalError::DuplicateName { .. })));
+        assert!(matches!(evaluate_split(&dataset(vec![]), tmp.path(), [0.0; 3], None), Err(EvalError::NoViews { .. })));
     }
 
     #[test]
@@ -317,11 +356,13 @@ mod tests {
         let r = EvalReport {
             psnr_db: 30.0,
             ssim: 0.9,
-            views: vec![ViewScore { name: "r_0".into(), psnr_db: 30.0, ssim: 0.9 }],
+            lpips: Some(0.25),
+            views: vec![ViewScore { name: "r_0".into(), psnr_db: 30.0, ssim: 0.9, lpips: Some(0.25) }],
         };
         let v: serde_json::Value = serde_json::to_value(&r).expect("json");
         let want = serde_json::json!({
-            "psnr_db": 30.0, "ssim": 0.9, "views": [{"name": "r_0", "psnr_db": 30.0, "ssim": 0.9}]
+            "psnr_db": 30.0, "ssim": 0.9, "lpips": 0.25,
+            "views": [{"name": "r_0", "psnr_db": 30.0, "ssim": 0.9, "lpips": 0.25}]
         });
         assert_eq!(v, want);
     }

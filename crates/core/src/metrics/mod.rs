@@ -1,5 +1,6 @@
-//! Image-quality metrics as NeRF papers report them: PSNR and SSIM ([`evaluate`] scores
-//! folders of rendered views with them for `selvedge eval`, DESIGN §8).
+//! Image-quality metrics as NeRF papers report them: PSNR, SSIM and LPIPS ([`lpips`],
+//! AlexNet with the v0.1 heads, from fetched weights); [`evaluate`] scores folders of
+//! rendered views with them for `selvedge eval`, DESIGN §8.
 //!
 //! SSIM follows Wang et al. 2004 exactly as the common NeRF evaluation code computes it:
 //! an 11×11 Gaussian window (σ = 1.5, normalised), K1 = 0.01, K2 = 0.03, data range 1,
@@ -9,9 +10,11 @@
 use rayon::prelude::*;
 
 pub mod evaluate;
+pub mod lpips;
 pub mod moved;
 
-pub use evaluate::{evaluate_folders, evaluate_split, score_images, EvalError, EvalReport, ViewScore};
+pub use evaluate::{evaluate_folders, evaluate_split, lpips_of_images, score_images, EvalError, EvalReport, ViewScore};
+pub use lpips::{default_weights_path, Lpips, LpipsError};
 pub use moved::{evaluate_moved, moved_mask, psnr_masked, MovedReport, MovedView, MOVED_THRESHOLD};
 
 /// Side of the SSIM window in pixels; images must be at least this wide and high.
@@ -56,6 +59,18 @@ pub enum MetricError {
     /// The image is smaller than the SSIM window.
     #[error("SSIM needs images of at least {SSIM_WINDOW}×{SSIM_WINDOW} pixels, got {width}×{height}")]
     TooSmall {
+        /// Image width.
+        width: usize,
+        /// Image height.
+        height: usize,
+    },
+    /// The image is smaller than a network metric's receptive stages need.
+    #[error("{metric} needs images of at least {side}×{side} pixels, got {width}×{height}")]
+    TooSmallFor {
+        /// The metric.
+        metric: &'static str,
+        /// The smallest side it takes.
+        side: usize,
         /// Image width.
         width: usize,
         /// Image height.

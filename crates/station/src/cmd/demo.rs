@@ -16,7 +16,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::deform::RestSheet;
-use selvedge_core::metrics::{evaluate_moved, evaluate_split, EvalReport, MOVED_THRESHOLD};
+use selvedge_core::metrics::{evaluate_moved, evaluate_split, EvalReport, Lpips, MOVED_THRESHOLD};
 use selvedge_core::render::RenderOptions;
 use selvedge_core::train::{train_within, Budget, TrainEvent, TrainOutcome, Trainer, TrainingSetup};
 use selvedge_core::{NerfModel, TrainConfig};
@@ -110,11 +110,12 @@ fn press_sheet(scene: &Path, at_m: [f64; 2], depth_m: f64, out: &Path) -> Result
     Ok(())
 }
 
-/// Scores `pred` against split `split` of dataset `data` on white and prints the table.
-fn score(data: &Path, split: &str, pred: &Path) -> Result<EvalReport> {
+/// Scores `pred` against split `split` of dataset `data` on white (LPIPS too when the
+/// weights are there) and prints the table.
+fn score(data: &Path, split: &str, pred: &Path, lpips: Option<&Lpips>) -> Result<EvalReport> {
     let dataset =
         Dataset::load(data, split).with_context(|| format!("loading split {split:?} of {}", data.display()))?;
-    let report = evaluate_split(&dataset, pred, [1.0; 3])?;
+    let report = evaluate_split(&dataset, pred, [1.0; 3], lpips)?;
     print_eval(&report);
     Ok(report)
 }
@@ -258,10 +259,20 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let trained_model = checkpoint::load(&model)?;
     render(&trained_model, &scene, "test", &pred, None)?;
     eprintln!("[5/8] scoring against the generator's ground truth");
-    let test = score(&scene, "test", &pred)?;
+    // LPIPS needs weights fetched once (`cargo xtask fetch-lpips`); without them the demo
+    // scores PSNR and SSIM and says why LPIPS is missing.
+    let lpips = match Lpips::load_default() {
+        Ok(net) => Some(net),
+        Err(e) => {
+            eprintln!("LPIPS not scored: {e}");
+            None
+        }
+    };
+    let lpips = lpips.as_ref();
+    let test = score(&scene, "test", &pred, lpips)?;
     eprintln!("[6/8] rendering the pressed tapestry (--displacement) and scoring it against the pressed ground truth");
     render(&trained_model, &pressed, "deformed_test", &pressed_pred, Some(&press))?;
-    let deformed = score(&pressed, "deformed_test", &pressed_pred)?;
+    let deformed = score(&pressed, "deformed_test", &pressed_pred, lpips)?;
     let moved = {
         let (d, r) = (Dataset::load(&pressed, "deformed_test")?, Dataset::load(&pressed, "test")?);
         evaluate_moved(&d, &r, &pressed_pred, [1.0; 3], MOVED_THRESHOLD)?
@@ -293,7 +304,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             surface: Some(sheet.clone()),
             json: false,
         })?;
-        score(data, split, out)
+        score(data, split, out, lpips)
     };
     let surface_test = surface_split(&scene, "test", &a.out.join("surface_test_renders"), None)?;
     let surface_pressed =
@@ -333,11 +344,13 @@ pub fn run(a: DemoArgs) -> Result<()> {
         print_json(&serde_json::json!({
             "train_steps": trained.train_steps,
             "train_seconds": trained.train_seconds,
-            "test": {"psnr_db": test.psnr_db, "ssim": test.ssim},
-            "pressed": {"psnr_db": deformed.psnr_db, "ssim": deformed.ssim,
+            "test": {"psnr_db": test.psnr_db, "ssim": test.ssim, "lpips": test.lpips},
+            "pressed": {"psnr_db": deformed.psnr_db, "ssim": deformed.ssim, "lpips": deformed.lpips,
                 "moved_psnr_db": moved.psnr_db, "moved_fraction": moved.moved_fraction},
-            "surface": {"test": {"psnr_db": surface_test.psnr_db, "ssim": surface_test.ssim},
-                "pressed": {"psnr_db": surface_pressed.psnr_db, "ssim": surface_pressed.ssim},
+            "surface": {"test": {"psnr_db": surface_test.psnr_db, "ssim": surface_test.ssim,
+                    "lpips": surface_test.lpips},
+                "pressed": {"psnr_db": surface_pressed.psnr_db, "ssim": surface_pressed.ssim,
+                    "lpips": surface_pressed.lpips},
                 "bake_seconds": bake.seconds, "bytes": bake.bytes, "nodes": bake.nodes},
             "station": {"frames": summary.frames, "fps": summary.fps,
                 "end_to_end_ms": {"mean": e.mean, "p50": e.p50, "p99": e.p99},

@@ -1,11 +1,13 @@
-//! `selvedge eval`: PSNR and SSIM of rendered views against a split's images, or of two
-//! folders of same-named PNGs.
+//! `selvedge eval`: PSNR, SSIM and LPIPS of rendered views against a split's images, or
+//! of two folders of same-named PNGs.
 
 use crate::output::{parse_background, print_eval, print_json, print_moved};
 use anyhow::{Context, Result};
 use clap::Args;
 use selvedge_core::dataset::Dataset;
-use selvedge_core::metrics::{evaluate_folders, evaluate_moved, evaluate_split, EvalReport, MOVED_THRESHOLD};
+use selvedge_core::metrics::{
+    default_weights_path, evaluate_folders, evaluate_moved, evaluate_split, EvalReport, Lpips, MOVED_THRESHOLD,
+};
 use std::path::PathBuf;
 
 /// Arguments of `selvedge eval`.
@@ -36,11 +38,26 @@ pub struct EvalArgs {
     /// 0.02; the JSON gains a "moved" object.
     #[arg(long, value_name = "REST_SPLIT", requires = "data")]
     pub moved_against: Option<String>,
+    /// LPIPS weights (safetensors from `cargo xtask fetch-lpips`); default
+    /// $SELVEDGE_LPIPS_WEIGHTS, else ~/.local/share/selvedge/lpips/alexnet-v0.1.safetensors.
+    #[arg(long, value_name = "FILE")]
+    pub lpips_weights: Option<PathBuf>,
+    /// Score PSNR and SSIM only ("lpips" is then null).
+    #[arg(long, conflicts_with = "lpips_weights")]
+    pub no_lpips: bool,
 }
 
 /// Runs the command and returns the report.
 pub fn run(a: EvalArgs) -> Result<EvalReport> {
     let bg = parse_background(&a.background)?;
+    let lpips = match (a.no_lpips, &a.lpips_weights) {
+        (true, _) => None,
+        (false, path) => Some(
+            Lpips::load(&path.clone().unwrap_or_else(default_weights_path))
+                .context("LPIPS is part of the report; give --no-lpips to score PSNR and SSIM only")?,
+        ),
+    };
+    let lpips = lpips.as_ref();
     let mut moved = None;
     let report = match (&a.data, &a.gt) {
         (Some(dir), _) => {
@@ -51,9 +68,9 @@ pub fn run(a: EvalArgs) -> Result<EvalReport> {
                     .with_context(|| format!("loading the rest split {rest:?} of {}", dir.display()))?;
                 moved = Some(evaluate_moved(&data, &rest, &a.pred, bg, MOVED_THRESHOLD)?);
             }
-            evaluate_split(&data, &a.pred, bg)?
+            evaluate_split(&data, &a.pred, bg, lpips)?
         }
-        (None, Some(gt)) => evaluate_folders(gt, &a.pred, bg)?,
+        (None, Some(gt)) => evaluate_folders(gt, &a.pred, bg, lpips)?,
         (None, None) => anyhow::bail!("give --data DIR (a dataset split) or --gt DIR (a folder of PNGs)"),
     };
     if a.json {
