@@ -97,6 +97,7 @@ pub struct ModalDynamics {
     q: Vec<f64>,
     qd: Vec<f64>,
     dt: f64,
+    overflows: u64,
 }
 
 impl ModalDynamics {
@@ -118,6 +119,7 @@ impl ModalDynamics {
             q: vec![0.0; omega.len()],
             qd: vec![0.0; omega.len()],
             dt,
+            overflows: 0,
         }
     }
 
@@ -147,12 +149,23 @@ impl ModalDynamics {
     }
 
     /// Advances one step with modal forces `f` (φᵀ f per unit modal mass) held constant;
-    /// non-finite forces count as zero so a bad input cannot poison the state.
+    /// non-finite forces count as zero so a bad input cannot poison the state, and a mode
+    /// that a finite but enormous force drove past f64's range starts again from rest
+    /// (counted in [`ModalDynamics::overflows`]).
     pub fn step(&mut self, f: &[f64]) {
         for k in 0..self.steps.len() {
             let fk = f.get(k).copied().filter(|x| x.is_finite()).unwrap_or(0.0);
             self.steps[k].apply(&mut self.q[k], &mut self.qd[k], fk);
+            if !(self.q[k].is_finite() && self.qd[k].is_finite()) {
+                (self.q[k], self.qd[k]) = (0.0, 0.0);
+                self.overflows += 1;
+            }
         }
+    }
+
+    /// How many times a mode left f64's range and was restarted from rest.
+    pub fn overflows(&self) -> u64 {
+        self.overflows
     }
 
     /// Mechanical energy per unit modal mass, Σ ½ (q̇² + ω² q²).

@@ -108,6 +108,10 @@ impl PhysicsStage {
     pub fn state(&mut self) -> Result<DeformationState, PhysicsError> {
         let mut state = self.sim.state()?;
         let f = &state.displacement;
+        let mut values = f.u_s().iter().chain(f.u_t()).chain(f.u_n());
+        if !values.all(|v| v.is_finite()) {
+            return Err(PhysicsError::Numerical("the simulated displacement is not finite".into()));
+        }
         let peak = f.u_s().iter().chain(f.u_t()).chain(f.u_n()).fold(0.0f64, |m, v| m.max(v.abs()));
         if peak > self.max_depth_m {
             let k = self.max_depth_m / peak;

@@ -70,6 +70,10 @@ pub enum StationError {
     /// The frame sink (writing PNGs, a window) failed.
     #[error("frame output: {0}")]
     Output(String),
+    /// A value of the config is out of range (a config built in code, not read from a
+    /// file, is checked here too).
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
 }
 
 /// Everything a config names, loaded and checked.
@@ -262,6 +266,7 @@ impl Station {
     /// The station of `setup`, its sheet at rest.
     pub fn new(setup: StationSetup) -> Result<Self, StationError> {
         let c = &setup.config;
+        c.validate("the station config")?;
         let perception = PerceptionPipeline::new(PipelineParams::default())
             .map_err(|e| StationError::Output(format!("perception: {e}")))?;
         let gravity_world = setup.scene.prestress.as_ref().map_or([0.0; 3], |p| p.gravity_m_s2);

@@ -187,7 +187,8 @@ impl BakedSheet {
         let normal = DVec3::from(self.rest.sheet().normal());
         let cos = p.dir_c.dot(normal).abs().max(MIN_COS);
         let alpha = 1.0 - (-tau / cos).exp();
-        let mut out = rgb.map(|v| v.clamp(0.0, 1.0) as f32);
+        // A non-finite texel (only reachable in memory: files are checked) shows black.
+        let mut out = rgb.map(|v| if v.is_finite() { v.clamp(0.0, 1.0) as f32 } else { 0.0 });
         if let Some(r) = shading {
             out = Reshading::apply(out, r.factor(p.n_rest, p.dir_c, p.n_now, p.dir));
         }

@@ -92,6 +92,19 @@ impl Camera {
         Ray { origin: self.position(), dir: w.normalize() }
     }
 
+    /// Whether the camera defines rays at all: a finite pose with an invertible rotation,
+    /// finite positive focal lengths and a finite principal point. A degenerate camera
+    /// (NaN anywhere, a zero or infinite focal length, a collapsed rotation) renders an
+    /// empty frame instead of NaN pixels or one ray repeated over the image.
+    pub fn is_usable(&self) -> bool {
+        let m = &self.c2w;
+        let finite = m.iter().flatten().all(|v| v.is_finite()) && self.cx.is_finite() && self.cy.is_finite();
+        let focal = [self.fx, self.fy].iter().all(|f| f.is_finite() && *f > 0.0);
+        let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+        finite && focal && det.is_finite() && det.abs() > 1e-12
+    }
+
     /// The ray through the centre of pixel (column `i`, row `j`).
     #[inline]
     pub fn pixel_ray(&self, i: u32, j: u32) -> Ray {
@@ -103,6 +116,9 @@ impl Camera {
     /// The world → image map of this camera, set up once for many points; `None` when
     /// the camera-to-world rotation is singular.
     pub fn projection(&self) -> Option<Projection> {
+        if !self.is_usable() {
+            return None;
+        }
         let m = &self.c2w;
         let c2w = Mat3::from_cols(
             Vec3::new(m[0][0], m[1][0], m[2][0]),

@@ -32,8 +32,12 @@ pub fn density_activation(raw: f32) -> f32 {
     raw.clamp(-MAX_LOG_DENSITY, MAX_LOG_DENSITY).exp()
 }
 
+/// The colour activation; NaN (a diverged network) gives mid-grey rather than a NaN pixel.
 #[inline(always)]
 fn sigmoid(x: f32) -> f32 {
+    if x.is_nan() {
+        return 0.5;
+    }
     1.0 / (1.0 + (-x).exp())
 }
 

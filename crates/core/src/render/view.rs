@@ -47,6 +47,17 @@ impl NerfModel {
         let n = w * h;
         let mut rgba = vec![0f32; n * 4];
         let mut depth = vec![0f32; n];
+        if !camera.is_usable() {
+            let view = RenderedView {
+                width: camera.width,
+                height: camera.height,
+                rgba,
+                depth,
+                density_samples: 0,
+                colour_samples: 0,
+            };
+            return (view, MapStats::default());
+        }
         let counts: Vec<(u64, u64, MapStats)> = rgba
             .par_chunks_mut(TILE * 4)
             .zip(depth.par_chunks_mut(TILE))

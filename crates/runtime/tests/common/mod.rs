@@ -8,7 +8,7 @@ use selvedge_core::config::{HashGridConfig, ModelConfig};
 use selvedge_core::deform::RestSheet;
 use selvedge_core::model::NerfModel;
 use selvedge_physics::{builtin_materials, Sheet, SheetMesh, SheetSolver};
-use selvedge_runtime::{Station, StationConfig, StationSetup};
+use selvedge_runtime::{Station, StationConfig, StationError, StationSetup};
 use selvedge_types::camera::{Aabb, Camera};
 
 const SCENE: &str = r#"format = "selvedge-scene/1"
@@ -36,7 +36,14 @@ tension_n_m = [20.0, 20.0]
 "#;
 
 /// A 16² station of a tiny untrained model over a stretched 1 × 1.4 m sheet.
+#[allow(dead_code)] // not every test binary uses every helper
 pub fn tiny_station(dir: &Path) -> Station {
+    tiny_station_with(dir, |_| {}).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// [`tiny_station`] with its config changed by `edit` first; what `Station::new` says.
+#[allow(dead_code)]
+pub fn tiny_station_with(dir: &Path, edit: impl FnOnce(&mut StationConfig)) -> Result<Station, StationError> {
     let scene_path = dir.join("scene.toml");
     std::fs::write(&scene_path, SCENE).expect("scene.toml");
     let (scene, rest) = RestSheet::from_scene_file(&scene_path).unwrap_or_else(|e| panic!("{e}"));
@@ -65,6 +72,7 @@ pub fn tiny_station(dir: &Path) -> Station {
     c.physics.modes = 8;
     c.render.size = 16;
     c.render.interactive_size = 8;
+    edit(&mut c);
     let camera = Camera::look_at(Vec3::new(0.0, 0.0, 2.5), Vec3::ZERO, Vec3::Y, 0.8, 16, 16);
     let setup = StationSetup {
         config: c,
@@ -76,5 +84,5 @@ pub fn tiny_station(dir: &Path) -> Station {
         solver,
         surface: None,
     };
-    Station::new(setup).unwrap_or_else(|e| panic!("{e}"))
+    Station::new(setup)
 }
