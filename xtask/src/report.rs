@@ -1,0 +1,614 @@
+//! `cargo xtask report [--quick] [--out DIR] [--seed S]`: the evaluation report (issue 16)
+//! built from fresh runs of the `selvedge` binary, as Markdown with SVG plots.
+//!
+//! Every number in it comes from a command the report names next to it, run here in
+//! order from one seed: the tapestry generated, a model trained, the test views rendered
+//! by the NeRF and by baked surfaces of several texel densities and SH degrees (speed
+//! against error), the fabric deformed by a touch and by low, medium and high wind with
+//! the generator's exact ground truth (deformation fidelity: PSNR, SSIM, LPIPS), the
+//! training's parameters, memory and time to quality (resources), and the station's
+//! latency on the bundled visit. `--quick` is the same report on a 64² scene with 400
+//! training steps (CI runs it); without it, the demo's 256² scene trained 300 s, in release.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{bail, Context, Result};
+use plotters::prelude::*;
+use serde_json::Value;
+
+/// How deep the touch condition presses the fabric, metres (the demo's press).
+const TOUCH_DEPTH_M: f64 = 0.06;
+
+/// How big a report is.
+struct Plan {
+    res: u32,
+    train_views: u32,
+    test_views: u32,
+    train: Vec<String>,
+    /// (label, --texels-per-m, --sh-degree) of each bake.
+    bakes: Vec<(&'static str, Option<u32>, u32)>,
+    wind_seconds: f64,
+    wind_fps: f64,
+    station_size: u32,
+    /// The held-out PSNR the resources table times the training to.
+    psnr_threshold_db: f64,
+}
+
+impl Plan {
+    fn new(quick: bool) -> Self {
+        if quick {
+            Plan {
+                res: 64,
+                train_views: 16,
+                test_views: 3,
+                train: vec!["--steps".into(), "400".into()],
+                bakes: vec![("default", None, 2), ("SH 0", None, 0), ("coarse", Some(40), 2)],
+                wind_seconds: 1.0,
+                wind_fps: 10.0,
+                station_size: 48,
+                psnr_threshold_db: 25.0,
+            }
+        } else {
+            Plan {
+                res: 256,
+                train_views: 60,
+                test_views: 12,
+                train: vec!["--seconds".into(), "300".into()],
+                bakes: vec![
+                    ("default", None, 2),
+                    ("SH 0", None, 0),
+                    ("SH 1", None, 1),
+                    ("coarse", Some(60), 2),
+                    ("fine", Some(400), 2),
+                ],
+                wind_seconds: 3.0,
+                wind_fps: 10.0,
+                station_size: 128,
+                psnr_threshold_db: 30.0,
+            }
+        }
+    }
+}
+
+/// Runs the `selvedge` binary and keeps every command line for the report.
+struct Runner {
+    bin: PathBuf,
+    root: PathBuf,
+    log: Vec<String>,
+}
+
+impl Runner {
+    /// Runs `selvedge ARGS` and returns its stdout; the command line is logged with the
+    /// workspace paths shortened.
+    fn run(&mut self, args: &[&str]) -> Result<String> {
+        let line = format!("selvedge {}", args.join(" "));
+        let root = format!("{}/", self.root.display());
+        eprintln!("$ {line}");
+        self.log.push(line.replace(&root, ""));
+        let out = Command::new(&self.bin)
+            .args(args)
+            .current_dir(&self.root)
+            .env("XDG_RUNTIME_DIR", std::env::var_os("XDG_RUNTIME_DIR").unwrap_or_else(|| "/tmp".into()))
+            .output()
+            .with_context(|| format!("could not start {}", self.bin.display()))?;
+        if !out.status.success() {
+            bail!("`{line}` failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr));
+        }
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+    }
+
+    /// Runs a `--json` command and returns its last line as JSON.
+    fn json(&mut self, args: &[&str]) -> Result<Value> {
+        let text = self.run(args)?;
+        let last = text.lines().rev().find(|l| l.starts_with('{')).context("the command printed no JSON")?;
+        serde_json::from_str(last).with_context(|| format!("JSON of `selvedge {}`", args.join(" ")))
+    }
+
+    /// The command lines logged since `from`, as a Markdown code block.
+    fn commands_since(&self, from: usize) -> String {
+        format!("```sh\n{}\n```\n", self.log[from..].join("\n"))
+    }
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap_or("<non-UTF-8 path>")
+}
+
+fn num(v: &Value, key: &str) -> Result<f64> {
+    v.pointer(key).and_then(Value::as_f64).with_context(|| format!("no {key} in {v}"))
+}
+
+/// PSNR, SSIM and LPIPS of one rendered folder.
+#[derive(Clone, Copy)]
+struct Scores {
+    psnr: f64,
+    ssim: f64,
+    lpips: f64,
+    seconds_per_view: f64,
+}
+
+/// `cargo xtask report`.
+pub fn report(root: &Path, args: &[String]) -> Result<()> {
+    let quick = args.iter().any(|a| a == "--quick");
+    let seed = super::flag(args, "--seed").unwrap_or("7").to_string();
+    let out = match super::flag(args, "--out") {
+        Some(o) => root.join(o),
+        None if quick => root.join("target/report-quick"),
+        None => root.join("docs/report"),
+    };
+    let plan = Plan::new(quick);
+    super::fetch_lpips(root, false)?;
+    let profile: &[&str] = if quick { &[] } else { &["--release"] };
+    let mut build = vec!["build", "-q", "-p", "selvedge"];
+    build.extend_from_slice(profile);
+    super::run(root, "cargo", &build)?;
+    let bin = root.join(if quick { "target/debug/selvedge" } else { "target/release/selvedge" });
+    let work = root.join(if quick { "target/report-quick-work" } else { "out/report-work" });
+    if work.exists() {
+        std::fs::remove_dir_all(&work).with_context(|| format!("clearing {}", work.display()))?;
+    }
+    std::fs::create_dir_all(&work)?;
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let mut r = Runner { bin, root: root.to_path_buf(), log: Vec::new() };
+    let (res, train_views, test_views) =
+        (plan.res.to_string(), plan.train_views.to_string(), plan.test_views.to_string());
+
+    // The scene and the model.
+    let scene = work.join("scene");
+    let model = work.join("model.safetensors");
+    let from = r.log.len();
+    r.run(&[
+        "scene",
+        "--preset",
+        "tapestry",
+        "--out",
+        s(&scene),
+        "--res",
+        &res,
+        "--train-views",
+        &train_views,
+        "--test-views",
+        &test_views,
+        "--seed",
+        &seed,
+    ])?;
+    let mut train_args = vec!["train", "--data", s(&scene), "--out", s(&model), "--seed", &seed, "--json"];
+    train_args.extend(plan.train.iter().map(String::as_str));
+    let train_text = r.run(&train_args)?;
+    let setup_commands = r.commands_since(from);
+    let train_lines: Vec<Value> = train_text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let trained = train_lines.last().context("train printed no summary")?.clone();
+    let holdout: Vec<(f64, u64, f64)> = train_lines
+        .iter()
+        .filter(|v| v["event"] == "holdout")
+        .filter_map(|v| Some((v["seconds"].as_f64()?, v["step"].as_u64()?, v["psnr_db"].as_f64()?)))
+        .collect();
+    // Speed against error: the NeRF and the bakes on the test views.
+    let from = r.log.len();
+    let mut speed: Vec<(String, Scores, Option<f64>)> = Vec::new();
+    let nerf = render_scored(&mut r, &model, &scene, "test", &work.join("nerf_test"), &[])?;
+    speed.push(("NeRF (CPU)".into(), nerf, None));
+    let mut default_sheet = None;
+    for (k, (label, texels, sh)) in plan.bakes.iter().enumerate() {
+        let sheet = work.join(format!("sheet_{k}.safetensors"));
+        let sh = sh.to_string();
+        let mut args = vec!["bake", "--model", s(&model), "--data", s(&scene), "--out", s(&sheet), "--sh-degree", &sh];
+        let t = texels.map(|t| t.to_string());
+        if let Some(t) = &t {
+            args.extend(["--texels-per-m", t.as_str()]);
+        }
+        args.push("--json");
+        let bake = r.json(&args)?;
+        let scores = render_scored(
+            &mut r,
+            &model,
+            &scene,
+            "test",
+            &work.join(format!("surface_test_{k}")),
+            &["--renderer", "surface", "--surface", s(&sheet)],
+        )?;
+        speed.push((
+            format!("surface, {label} ({} B)", num(&bake, "/bytes")? as u64),
+            scores,
+            Some(num(&bake, "/seconds")?),
+        ));
+        if k == 0 {
+            default_sheet = Some(sheet);
+        }
+    }
+    let speed_commands = r.commands_since(from);
+    let sheet = default_sheet.context("no bake")?;
+
+    // Deformation fidelity: a touch and three winds, against the generator's exact truth.
+    let from = r.log.len();
+    let scene_toml = scene.join("scene.toml");
+    // The solver is linear: a 1 N press, then the force that presses 6 cm deep (the demo's).
+    let touch_load = work.join("touch.toml");
+    let touch_field = work.join("touch.csv");
+    let mut force = 1.0;
+    let mut solved = Value::Null;
+    for _ in 0..2 {
+        let load = format!("[[point]]\nat_m = [0.45, 0.55]\nforce_n = [0.0, 0.0, {}]\nradius_m = 0.01\n", -force);
+        std::fs::write(&touch_load, load)?;
+        solved = r.json(&[
+            "physics",
+            "solve",
+            "--scene",
+            s(&scene_toml),
+            "--load",
+            s(&touch_load),
+            "--out",
+            s(&touch_field),
+            "--json",
+        ])?;
+        force *= TOUCH_DEPTH_M / num(&solved, "/max_abs_u_n_m")?;
+    }
+    let touch_label = format!("touch ({:.0} mN)", 1e3 * force);
+    let mut conditions = vec![(touch_label, touch_field, num(&solved, "/max_abs_u_n_m")?)];
+    for level in ["low", "medium", "high"] {
+        let dir = work.join(format!("wind_{level}"));
+        let (secs, fps) = (plan.wind_seconds.to_string(), plan.wind_fps.to_string());
+        r.run(&[
+            "physics",
+            "simulate",
+            "--scene",
+            s(&scene_toml),
+            "--wind",
+            level,
+            "--seconds",
+            &secs,
+            "--fps",
+            &fps,
+            "--seed",
+            &seed,
+            "--out",
+            s(&dir),
+        ])?;
+        let index: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("index.json"))?)?;
+        let frames = index["frames"].as_array().context("index.json has no frames")?;
+        let (file, peak) = frames
+            .iter()
+            .filter_map(|f| Some((f["file"].as_str()?.to_string(), f["max_abs_u_n_m"].as_f64()?)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .context("index.json frames are empty")?;
+        conditions.push((format!("wind {level}"), dir.join(file), peak));
+    }
+    let mut fidelity = Vec::new();
+    for (k, (label, field, peak)) in conditions.iter().enumerate() {
+        let data = work.join(format!("deformed_{k}"));
+        r.run(&[
+            "scene",
+            "--preset",
+            "tapestry",
+            "--out",
+            s(&data),
+            "--res",
+            &res,
+            "--train-views",
+            "0",
+            "--test-views",
+            &test_views,
+            "--seed",
+            &seed,
+            "--displacement",
+            s(field),
+        ])?;
+        let d = ["--displacement", s(field)];
+        let nerf = render_scored(&mut r, &model, &data, "deformed_test", &work.join(format!("def_nerf_{k}")), &d)?;
+        let surf_args = ["--displacement", s(field), "--renderer", "surface", "--surface", s(&sheet)];
+        let surf =
+            render_scored(&mut r, &model, &data, "deformed_test", &work.join(format!("def_surf_{k}")), &surf_args)?;
+        fidelity.push((label.clone(), *peak, nerf, surf));
+    }
+    let fidelity_commands = r.commands_since(from);
+
+    // Latency on the bundled visit, lock-step, on the CPU renderers.
+    let from = r.log.len();
+    let visit = root.join("tests/fixtures/station");
+    let (hid, serial) = (visit.join("press-drag-pinch.hid"), visit.join("tilt.serial"));
+    let size = plan.station_size.to_string();
+    let mut latency = Vec::new();
+    for renderer in ["nerf-cpu", "surface-cpu"] {
+        let mut args = vec![
+            "station",
+            "--model",
+            s(&model),
+            "--data",
+            s(&scene),
+            "--size",
+            &size,
+            "--renderer",
+            renderer,
+            "--replay",
+            s(&hid),
+            s(&serial),
+            "--headless",
+            "--json",
+        ];
+        if renderer.starts_with("surface") {
+            args.extend(["--surface", s(&sheet)]);
+        }
+        latency.push((renderer, r.json(&args)?));
+    }
+    let latency_commands = r.commands_since(from);
+
+    // The report.
+    let machine = machine();
+    let commit = super::output(root, "git", &["rev-parse", "--short", "HEAD"]).unwrap_or_default();
+    let date = super::output(root, "date", &["-u", "+%Y-%m-%d %H:%M UTC"]).unwrap_or_default();
+    let mut md = String::new();
+    writeln!(md, "# Selvedge evaluation report{}\n", if quick { " (quick)" } else { "" })?;
+    writeln!(
+        md,
+        "Made by `cargo xtask report{}` (seed {seed}) at commit {} on {}: {machine}. Every figure names \
+         the commands that made it; they run in this order from a clean folder.\n",
+        if quick { " --quick" } else { "" },
+        commit.trim(),
+        date.trim()
+    )?;
+    let high = fidelity.iter().find(|f| f.0 == "wind high").context("no high wind")?;
+    let e2e = &latency[0].1["latency_ms"]["end_to_end"];
+    writeln!(md, "## Headline, next to the paper's\n")?;
+    writeln!(md, "| | paper | Selvedge (this run) |\n|---|---|---|")?;
+    writeln!(
+        md,
+        "| high wind: LPIPS / SSIM | 0.31 / 0.75 | {:.3} / {:.3} (NeRF), {:.3} / {:.3} (baked surface) |",
+        high.2.lpips, high.2.ssim, high.3.lpips, high.3.ssim
+    )?;
+    writeln!(
+        md,
+        "| parameters, peak memory (training) | 39.2 M, 6.8 GB | {:.2} M, {:.0} MiB |",
+        num(&trained, "/parameters")? / 1e6,
+        trained["peak_rss_mib"].as_f64().unwrap_or(f64::NAN)
+    )?;
+    writeln!(
+        md,
+        "| local end-to-end latency (touch → frame) | 36.5 ms | {:.1} ms mean, {:.1} ms p99 (NeRF, {size}², lock-step replay) |",
+        num(e2e, "/mean")?,
+        num(e2e, "/p99")?
+    )?;
+    let surface_frame = speed[1].1.seconds_per_view * 1e3;
+    writeln!(
+        md,
+        "| frame time, {res}² view | 41.9 ± 9.8 ms (23.9 FPS, 512², dynamic scaling, GPU) | {:.1} ms NeRF, {:.1} ms baked surface (CPU reference) |\n",
+        nerf.seconds_per_view * 1e3,
+        surface_frame
+    )?;
+    writeln!(md, "The paper's figures come from its GPU testbed; this run's from the machine above.\n")?;
+
+    writeln!(md, "## Deformation fidelity (paper Fig. 3)\n")?;
+    writeln!(md, "Test views of the fabric deformed, against the generator's exact ground truth of the same field.\n")?;
+    writeln!(md, "| condition | peak \\|u_n\\| | NeRF PSNR / SSIM / LPIPS | baked surface PSNR / SSIM / LPIPS |\n|---|---|---|---|")?;
+    for (label, peak, n, sfc) in &fidelity {
+        writeln!(
+            md,
+            "| {label} | {:.1} mm | {:.2} dB / {:.4} / {:.4} | {:.2} dB / {:.4} / {:.4} |",
+            peak * 1e3,
+            n.psnr,
+            n.ssim,
+            n.lpips,
+            sfc.psnr,
+            sfc.ssim,
+            sfc.lpips
+        )?;
+    }
+    plot_fidelity(&out.join("fidelity.svg"), &fidelity)?;
+    writeln!(md, "\n![deformation fidelity](fidelity.svg)\n\n{fidelity_commands}")?;
+
+    writeln!(md, "## Speed against error (paper Fig. 2, §e)\n")?;
+    writeln!(md, "Rest test views, {res}², one CPU renderer each (seconds per view as `render --json` times it).\n")?;
+    writeln!(md, "| renderer | ms per view | PSNR | SSIM | LPIPS | bake s |\n|---|---|---|---|---|---|")?;
+    for (label, sc, bake) in &speed {
+        let bake = bake.map(|b| format!("{b:.1}")).unwrap_or_else(|| "—".into());
+        writeln!(
+            md,
+            "| {label} | {:.1} | {:.2} | {:.4} | {:.4} | {bake} |",
+            sc.seconds_per_view * 1e3,
+            sc.psnr,
+            sc.ssim,
+            sc.lpips
+        )?;
+    }
+    plot_speed(&out.join("speed_vs_error.svg"), &speed)?;
+    writeln!(md, "\n![speed against error](speed_vs_error.svg)\n\n{speed_commands}")?;
+
+    writeln!(md, "## Resources (paper Table 1)\n")?;
+    let reached = holdout.iter().find(|h| h.2 >= plan.psnr_threshold_db);
+    writeln!(md, "| | |\n|---|---|")?;
+    writeln!(md, "| parameters | {} |", num(&trained, "/parameters")? as u64)?;
+    writeln!(
+        md,
+        "| peak resident memory (training process, VmHWM) | {:.0} MiB |",
+        trained["peak_rss_mib"].as_f64().unwrap_or(f64::NAN)
+    )?;
+    writeln!(
+        md,
+        "| training steps, seconds | {}, {:.1} s |",
+        num(&trained, "/steps")? as u64,
+        num(&trained, "/seconds")?
+    )?;
+    writeln!(md, "| samples per second (training) | {:.2} M |", num(&trained, "/samples_per_second")? / 1e6)?;
+    match reached {
+        Some((secs, step, p)) => writeln!(
+            md,
+            "| held-out PSNR ≥ {} dB first reached | step {step}, {secs:.1} s ({p:.2} dB) |",
+            plan.psnr_threshold_db
+        )?,
+        None => writeln!(md, "| held-out PSNR ≥ {} dB | not reached in this budget |", plan.psnr_threshold_db)?,
+    }
+    writeln!(
+        md,
+        "| memory traffic | not measured: no hardware counter on this machine's CPU is read by this report |\n\n{setup_commands}"
+    )?;
+
+    writeln!(md, "## End-to-end latency (paper Fig. 4)\n")?;
+    writeln!(md, "The bundled visit (press, drag, pinch on a FlatFrog touchscreen, a WitMotion tilt), replayed lock-step at {size}².\n")?;
+    writeln!(md, "| renderer | frames | end to end mean / p50 / p99 ms | render mean ms | physics mean ms |\n|---|---|---|---|---|")?;
+    for (renderer, v) in &latency {
+        let l = &v["latency_ms"];
+        writeln!(
+            md,
+            "| {renderer} | {} | {:.1} / {:.1} / {:.1} | {:.1} | {:.2} |",
+            v["frames"],
+            num(l, "/end_to_end/mean")?,
+            num(l, "/end_to_end/p50")?,
+            num(l, "/end_to_end/p99")?,
+            num(l, "/render/mean")?,
+            num(l, "/physics/mean")?
+        )?;
+    }
+    writeln!(md, "\n{latency_commands}")?;
+    writeln!(
+        md,
+        "## Not in this report yet\n\nThe baselines (vanilla NeRF, a Plenoxels-style grid, the naive warp), the \
+         hierarchical coarse/fine query, the render-server deployment modes (`--serve`/`--connect` over emulated \
+         links) and the physics Pareto curves are not built yet (issue 16); the numerical hard cases are a test \
+         suite (`crates/runtime/tests/hard_cases.rs`), run by CI."
+    )?;
+    let path = out.join("README.md");
+    std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
+    eprintln!("report: {}", path.display());
+    Ok(())
+}
+
+/// What CI runs: `report --quick`, then the report checked for every section, both plots,
+/// a command block per figure and finite LPIPS scores in the fidelity table.
+pub fn check_quick(root: &Path) -> Result<()> {
+    report(root, &["--quick".to_string()])?;
+    let dir = root.join("target/report-quick");
+    let md = std::fs::read_to_string(dir.join("README.md")).context("report --quick wrote no README.md")?;
+    for heading in
+        ["## Headline", "## Deformation fidelity", "## Speed against error", "## Resources", "## End-to-end latency"]
+    {
+        if !md.contains(heading) {
+            bail!("report --quick: no section {heading:?}");
+        }
+    }
+    if md.matches("```sh").count() < 4 {
+        bail!("report --quick: a figure without its commands");
+    }
+    for svg in ["fidelity.svg", "speed_vs_error.svg"] {
+        let text = std::fs::read_to_string(dir.join(svg)).with_context(|| format!("report --quick: no {svg}"))?;
+        if !text.starts_with("<svg") || text.len() < 2000 {
+            bail!("report --quick: {svg} is not a plot ({} bytes)", text.len());
+        }
+    }
+    let rows = md.lines().filter(|l| l.starts_with("| wind ") || l.starts_with("| touch ")).count();
+    if rows != 4 || md.contains("NaN") {
+        bail!("report --quick: the fidelity table has {rows} rows of 4, or a NaN");
+    }
+    eprintln!("report --quick: {} ({} bytes)", dir.display(), md.len());
+    Ok(())
+}
+
+/// `render` of a split, then `eval` of what it wrote.
+fn render_scored(r: &mut Runner, model: &Path, data: &Path, split: &str, out: &Path, extra: &[&str]) -> Result<Scores> {
+    let mut args = vec!["render", "--model", s(model), "--data", s(data), "--split", split, "--out", s(out), "--json"];
+    args.extend_from_slice(extra);
+    let render = r.json(&args)?;
+    let eval = r.json(&["eval", "--data", s(data), "--split", split, "--pred", s(out), "--json"])?;
+    Ok(Scores {
+        psnr: num(&eval, "/psnr_db")?,
+        ssim: num(&eval, "/ssim")?,
+        lpips: num(&eval, "/lpips")?,
+        seconds_per_view: num(&render, "/seconds_per_view")?,
+    })
+}
+
+/// The CPU model and core count, from /proc/cpuinfo.
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0);
+    format!("{cpu}, {cores} cores")
+}
+
+fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("plotting: {e:?}")
+}
+
+/// PSNR and LPIPS per deformation condition, NeRF against baked surface.
+fn plot_fidelity(path: &Path, rows: &[(String, f64, Scores, Scores)]) -> Result<()> {
+    let root = SVGBackend::new(path, (720, 360)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let (left, right) = root.split_horizontally(360);
+    let n = rows.len();
+    let series = |area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+                  title: &str,
+                  pick: &dyn Fn(&Scores) -> f64|
+     -> Result<()> {
+        let values: Vec<f64> = rows.iter().flat_map(|r| [pick(&r.2), pick(&r.3)]).collect();
+        let lo = values.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let pad = ((hi - lo) * 0.15).max(1e-3);
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), (lo - pad)..(hi + pad))
+            .map_err(plot_err)?;
+        let labels: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
+        chart
+            .configure_mesh()
+            .x_labels(n)
+            .x_label_formatter(&|x| labels.get(x.round() as usize).cloned().unwrap_or_default())
+            .draw()
+            .map_err(plot_err)?;
+        for (k, (name, colour)) in [("NeRF", BLUE), ("baked surface", RED)].into_iter().enumerate() {
+            let pts: Vec<(f64, f64)> =
+                rows.iter().enumerate().map(|(i, r)| (i as f64, pick(if k == 0 { &r.2 } else { &r.3 }))).collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), colour))
+                .map_err(plot_err)?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
+            chart.draw_series(pts.iter().map(|p| Circle::new(*p, 3, colour.filled()))).map_err(plot_err)?;
+        }
+        chart.configure_series_labels().border_style(BLACK).background_style(WHITE).draw().map_err(plot_err)?;
+        Ok(())
+    };
+    series(&left, "PSNR (dB)", &|s| s.psnr)?;
+    series(&right, "LPIPS (lower is better)", &|s| s.lpips)?;
+    root.present().map_err(plot_err)?;
+    Ok(())
+}
+
+/// Frame time (log scale) against PSNR for every renderer of the speed table.
+fn plot_speed(path: &Path, rows: &[(String, Scores, Option<f64>)]) -> Result<()> {
+    let root = SVGBackend::new(path, (640, 400)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let ms: Vec<f64> = rows.iter().map(|r| r.1.seconds_per_view * 1e3).collect();
+    let (lo_t, hi_t) = (ms.iter().copied().fold(f64::INFINITY, f64::min), ms.iter().copied().fold(0.0, f64::max));
+    let psnr: Vec<f64> = rows.iter().map(|r| r.1.psnr).collect();
+    let (lo_p, hi_p) = (psnr.iter().copied().fold(f64::INFINITY, f64::min), psnr.iter().copied().fold(0.0, f64::max));
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Speed against error: ms per view vs PSNR", ("sans-serif", 16))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(((lo_t * 0.5).max(1e-3)..hi_t * 2.0).log_scale(), (lo_p - 1.0)..(hi_p + 1.0))
+        .map_err(plot_err)?;
+    chart.configure_mesh().x_desc("ms per view (log)").y_desc("PSNR (dB)").draw().map_err(plot_err)?;
+    for (k, (label, sc, _)) in rows.iter().enumerate() {
+        let colour = if k == 0 { BLUE } else { RED };
+        let p = (sc.seconds_per_view * 1e3, sc.psnr);
+        chart
+            .draw_series(std::iter::once(
+                EmptyElement::at(p)
+                    + Circle::new((0, 0), 4, colour.filled())
+                    + Text::new(label.clone(), (6, -6), ("sans-serif", 11)),
+            ))
+            .map_err(plot_err)?;
+    }
+    root.present().map_err(plot_err)?;
+    Ok(())
+}
