@@ -120,6 +120,17 @@ fn num(v: &Value, key: &str) -> Result<f64> {
     v.pointer(key).and_then(Value::as_f64).with_context(|| format!("no {key} in {v}"))
 }
 
+/// One deformation condition scored three ways.
+struct Fidelity {
+    label: String,
+    /// Largest |u_n| of its field, metres.
+    peak: f64,
+    nerf: Scores,
+    surface: Scores,
+    /// The naive-warp baseline (`render --naive-warp`).
+    naive: Scores,
+}
+
 /// PSNR, SSIM and LPIPS of one rendered folder.
 #[derive(Clone, Copy)]
 struct Scores {
@@ -300,7 +311,10 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         let surf_args = ["--displacement", s(field), "--renderer", "surface", "--surface", s(&sheet)];
         let surf =
             render_scored(&mut r, &model, &data, "deformed_test", &work.join(format!("def_surf_{k}")), &surf_args)?;
-        fidelity.push((label.clone(), *peak, nerf, surf));
+        let naive_args = ["--displacement", s(field), "--naive-warp"];
+        let naive =
+            render_scored(&mut r, &model, &data, "deformed_test", &work.join(format!("def_naive_{k}")), &naive_args)?;
+        fidelity.push(Fidelity { label: label.clone(), peak: *peak, nerf, surface: surf, naive });
     }
     let fidelity_commands = r.commands_since(from);
 
@@ -336,7 +350,14 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
 
     // The report.
     let machine = machine();
-    let commit = super::output(root, "git", &["rev-parse", "--short", "HEAD"]).unwrap_or_default();
+    let mut commit =
+        super::output(root, "git", &["rev-parse", "--short", "HEAD"]).unwrap_or_default().trim().to_string();
+    let dirty =
+        super::output(root, "git", &["status", "--porcelain", "--", "crates", "xtask", "Cargo.toml", "Cargo.lock"])
+            .unwrap_or_default();
+    if !dirty.trim().is_empty() {
+        commit.push_str(" (with uncommitted changes)");
+    }
     let date = super::output(root, "date", &["-u", "+%Y-%m-%d %H:%M UTC"]).unwrap_or_default();
     let mut md = String::new();
     writeln!(md, "# Selvedge evaluation report{}\n", if quick { " (quick)" } else { "" })?;
@@ -345,17 +366,17 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         "Made by `cargo xtask report{}` (seed {seed}) at commit {} on {}: {machine}. Every figure names \
          the commands that made it; they run in this order from a clean folder.\n",
         if quick { " --quick" } else { "" },
-        commit.trim(),
+        commit,
         date.trim()
     )?;
-    let high = fidelity.iter().find(|f| f.0 == "wind high").context("no high wind")?;
+    let high = fidelity.iter().find(|f| f.label == "wind high").context("no high wind")?;
     let e2e = &latency[0].1["latency_ms"]["end_to_end"];
     writeln!(md, "## Headline, next to the paper's\n")?;
     writeln!(md, "| | paper | Selvedge (this run) |\n|---|---|---|")?;
     writeln!(
         md,
         "| high wind: LPIPS / SSIM | 0.31 / 0.75 | {:.3} / {:.3} (NeRF), {:.3} / {:.3} (baked surface) |",
-        high.2.lpips, high.2.ssim, high.3.lpips, high.3.ssim
+        high.nerf.lpips, high.nerf.ssim, high.surface.lpips, high.surface.ssim
     )?;
     writeln!(
         md,
@@ -379,19 +400,27 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     writeln!(md, "The paper's figures come from its GPU testbed; this run's from the machine above.\n")?;
 
     writeln!(md, "## Deformation fidelity (paper Fig. 3)\n")?;
-    writeln!(md, "Test views of the fabric deformed, against the generator's exact ground truth of the same field.\n")?;
-    writeln!(md, "| condition | peak \\|u_n\\| | NeRF PSNR / SSIM / LPIPS | baked surface PSNR / SSIM / LPIPS |\n|---|---|---|---|")?;
-    for (label, peak, n, sfc) in &fidelity {
+    writeln!(
+        md,
+        "Test views of the fabric deformed, against the generator's exact ground truth of the same field: \
+         Selvedge's NeRF (the canonical map with rotated view directions and shading at the deformed normal), \
+         its baked surface, and the naive-warp baseline (our implementation: the same map, world view \
+         directions and rest shading; `render --naive-warp`).\n"
+    )?;
+    writeln!(
+        md,
+        "| condition | peak \\|u_n\\| | NeRF PSNR / SSIM / LPIPS | baked surface | naive warp (baseline) |\n|---|---|---|---|---|"
+    )?;
+    let cell = |s: &Scores| format!("{:.2} dB / {:.4} / {:.4}", s.psnr, s.ssim, s.lpips);
+    for f in &fidelity {
         writeln!(
             md,
-            "| {label} | {:.1} mm | {:.2} dB / {:.4} / {:.4} | {:.2} dB / {:.4} / {:.4} |",
-            peak * 1e3,
-            n.psnr,
-            n.ssim,
-            n.lpips,
-            sfc.psnr,
-            sfc.ssim,
-            sfc.lpips
+            "| {} | {:.1} mm | {} | {} | {} |",
+            f.label,
+            f.peak * 1e3,
+            cell(&f.nerf),
+            cell(&f.surface),
+            cell(&f.naive)
         )?;
     }
     plot_fidelity(&out.join("fidelity.svg"), &fidelity)?;
@@ -462,7 +491,7 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     writeln!(md, "\n{latency_commands}")?;
     writeln!(
         md,
-        "## Not in this report yet\n\nThe baselines (vanilla NeRF, a Plenoxels-style grid, the naive warp), the \
+        "## Not in this report yet\n\nThe baselines vanilla NeRF and a Plenoxels-style grid, the \
          hierarchical coarse/fine query, the render-server deployment modes (`--serve`/`--connect` over emulated \
          links) and the physics Pareto curves are not built yet (issue 16); the numerical hard cases are a test \
          suite (`crates/runtime/tests/hard_cases.rs`), run by CI."
@@ -536,7 +565,7 @@ fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
 }
 
 /// PSNR and LPIPS per deformation condition, NeRF against baked surface.
-fn plot_fidelity(path: &Path, rows: &[(String, f64, Scores, Scores)]) -> Result<()> {
+fn plot_fidelity(path: &Path, rows: &[Fidelity]) -> Result<()> {
     let root = SVGBackend::new(path, (720, 360)).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;
     let (left, right) = root.split_horizontally(360);
@@ -545,7 +574,7 @@ fn plot_fidelity(path: &Path, rows: &[(String, f64, Scores, Scores)]) -> Result<
                   title: &str,
                   pick: &dyn Fn(&Scores) -> f64|
      -> Result<()> {
-        let values: Vec<f64> = rows.iter().flat_map(|r| [pick(&r.2), pick(&r.3)]).collect();
+        let values: Vec<f64> = rows.iter().flat_map(|r| [pick(&r.nerf), pick(&r.surface), pick(&r.naive)]).collect();
         let lo = values.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let pad = ((hi - lo) * 0.15).max(1e-3);
@@ -556,16 +585,22 @@ fn plot_fidelity(path: &Path, rows: &[(String, f64, Scores, Scores)]) -> Result<
             .y_label_area_size(50)
             .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), (lo - pad)..(hi + pad))
             .map_err(plot_err)?;
-        let labels: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
+        let labels: Vec<String> = rows.iter().map(|r| r.label.clone()).collect();
         chart
             .configure_mesh()
             .x_labels(n)
             .x_label_formatter(&|x| labels.get(x.round() as usize).cloned().unwrap_or_default())
             .draw()
             .map_err(plot_err)?;
-        for (k, (name, colour)) in [("NeRF", BLUE), ("baked surface", RED)].into_iter().enumerate() {
-            let pts: Vec<(f64, f64)> =
-                rows.iter().enumerate().map(|(i, r)| (i as f64, pick(if k == 0 { &r.2 } else { &r.3 }))).collect();
+        for (k, (name, colour)) in
+            [("NeRF", BLUE), ("baked surface", RED), ("naive warp", RGBColor(120, 120, 120))].into_iter().enumerate()
+        {
+            let which = |r: &Fidelity| match k {
+                0 => pick(&r.nerf),
+                1 => pick(&r.surface),
+                _ => pick(&r.naive),
+            };
+            let pts: Vec<(f64, f64)> = rows.iter().enumerate().map(|(i, r)| (i as f64, which(r))).collect();
             chart
                 .draw_series(LineSeries::new(pts.clone(), colour))
                 .map_err(plot_err)?

@@ -37,11 +37,16 @@ pub struct RenderOptions {
     /// under. Reaches only samples that carry a rest normal (a deformed sampler's, or every
     /// fabric sample with [`DeformedSampler::with_every_normal`]).
     pub lighting: Option<crate::appearance::SheetLighting>,
+    /// The naive-warp baseline (the report's comparison, not the station's renderer):
+    /// deformed samples are still fetched from their canonical points, but the colour
+    /// network sees the world view direction (no Rᵀ) and a lit model keeps each sample's
+    /// rest shading (no deformed normal), as a plain displacement warp would.
+    pub naive_warp: bool,
 }
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        RenderOptions { samples_per_round: 16, min_weight: 1e-5, lighting: None }
+        RenderOptions { samples_per_round: 16, min_weight: 1e-5, lighting: None, naive_warp: false }
     }
 }
 
@@ -325,6 +330,41 @@ mod tests {
         }
         assert!(changed > 50, "{changed} pixels reshaded");
         assert!(brighter > 10 * darker.max(1), "{brighter} pixels shaded as the light says, {darker} against it");
+    }
+
+    #[test]
+    fn the_naive_warp_moves_the_same_density_but_keeps_rest_shading_and_world_directions() {
+        use crate::deform::tests::{press, sheet};
+        let sh = sheet();
+        let rest = RestSheet::new(&sh, None).unwrap_or_else(|e| panic!("{e}"));
+        let u = press(&sh, 0.05);
+        let map = rest.deform(&u, "press").unwrap_or_else(|e| panic!("{e}"));
+        let zero = DisplacementField::zeros(11, 15, sh.width_m, sh.height_m).unwrap_or_else(|e| panic!("{e}"));
+        let still_map = rest.deform(&zero, "zero").unwrap_or_else(|e| panic!("{e}"));
+        let mut model = sheet_model(4);
+        model.lighting = Some(light_from_plus_x());
+        let cam = jobs_camera();
+        let naive_opts = RenderOptions { naive_warp: true, ..RenderOptions::default() };
+        let sampler = model.deformed_sampler(&map);
+        let aware = model.render_deformed(&cam, &sampler, &RenderOptions::default()).view;
+        let naive = model.render_deformed(&cam, &sampler, &naive_opts).view;
+        // The same geometry: every sample's density and position, so opacity and depth.
+        assert_eq!(naive.depth, aware.depth);
+        assert!(naive.rgba.chunks_exact(4).zip(aware.rgba.chunks_exact(4)).all(|(a, b)| a[3] == b[3]));
+        // The colour differs where the dent turned the fabric.
+        let differ = naive
+            .rgba
+            .chunks_exact(4)
+            .zip(aware.rgba.chunks_exact(4))
+            .filter(|(a, b)| (0..3).any(|c| (a[c] - b[c]).abs() > 1e-3))
+            .count();
+        assert!(differ > 50, "{differ} pixels shaded differently");
+        // Undeformed, the baseline is the renderer, bit for bit.
+        let still = model.deformed_sampler(&still_map);
+        assert_eq!(
+            model.render_deformed(&cam, &still, &naive_opts).view.rgba,
+            model.render_deformed(&cam, &still, &RenderOptions::default()).view.rgba
+        );
     }
 
     #[test]

@@ -144,7 +144,7 @@ impl NerfModel {
             self.weigh_round(opts, dt, s);
             if !s.keep.is_empty() {
                 colour_samples += s.keep.len() as u64;
-                self.shade_round(s, reshading.as_ref());
+                self.shade_round(s, reshading.as_ref(), !opts.naive_warp);
             }
         }
         for r in 0..nr {
@@ -191,10 +191,12 @@ impl NerfModel {
     }
 
     /// Colours of the kept samples, accumulated into their rays; samples with a rest
-    /// normal are reshaded at their deformed normal when the model is `lit`.
-    fn shade_round(&self, s: &mut TileScratch, reshading: Option<&Reshading>) {
+    /// normal are reshaded at their deformed normal when the model is `lit`. Without
+    /// `physics_aware` (the naive-warp baseline) directions stay in the world and the
+    /// shading at rest.
+    fn shade_round(&self, s: &mut TileScratch, reshading: Option<&Reshading>, physics_aware: bool) {
         let keep = std::mem::take(&mut s.keep);
-        if !s.samples.gradients.is_empty() {
+        if !s.samples.gradients.is_empty() && physics_aware {
             // Deformed samples see their view direction turned into the canonical frame;
             // only those whose colour counts pay for the polar decomposition.
             for &k in &keep {
@@ -213,7 +215,8 @@ impl NerfModel {
                     continue;
                 };
                 let d_c = Vec3::from_array(s.batch.dirs[k as usize]).as_dvec3();
-                let k3 = r.factor(*n, d_c, deformed_normal(*f, *n), smp.dir.as_dvec3());
+                let n_now = if physics_aware { deformed_normal(*f, *n) } else { *n };
+                let k3 = r.factor(*n, d_c, n_now, smp.dir.as_dvec3());
                 let rgb = &mut s.batch.rgb[3 * j..3 * j + 3];
                 let out = Reshading::apply([rgb[0], rgb[1], rgb[2]], k3);
                 rgb.copy_from_slice(&out);

@@ -302,6 +302,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             declared_band: false,
             renderer: super::render::RendererArg::Surface,
             surface: Some(sheet.clone()),
+            naive_warp: false,
             json: false,
         })?;
         score(data, split, out, lpips)

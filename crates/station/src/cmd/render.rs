@@ -60,6 +60,11 @@ pub struct RenderArgs {
     /// The baked sheet the surface renderer draws (`selvedge bake --out`).
     #[arg(long, value_name = "SHEET.safetensors")]
     pub surface: Option<PathBuf>,
+    /// The naive-warp baseline (our implementation, for comparisons): with
+    /// --displacement, deformed samples keep the world view direction and their rest
+    /// shading instead of the rotated direction and the deformed normal.
+    #[arg(long, requires = "displacement")]
+    pub naive_warp: bool,
     /// Print one JSON line per view and a summary.
     #[arg(long)]
     pub json: bool,
@@ -115,7 +120,13 @@ pub struct RenderSummary {
 /// Runs the command.
 pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     if a.renderer == RendererArg::Surface {
+        if a.naive_warp {
+            bail!("--naive-warp is a baseline of the NeRF renderer; the baked surface always turns its normals");
+        }
         return run_surface(&a);
+    }
+    if a.naive_warp && a.gpu {
+        bail!("--naive-warp is a baseline of the CPU renderer; leave out --gpu");
     }
     let mut model = checkpoint::load(&a.model)?;
     match a.appearance {
@@ -169,7 +180,7 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         .with_context(|| format!("loading cameras of split {:?} of {}", a.split, a.data.display()))?;
     let clock = MonotonicClock::new();
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let opts = RenderOptions { lighting: relit, ..RenderOptions::default() };
+    let opts = RenderOptions { lighting: relit, naive_warp: a.naive_warp, ..RenderOptions::default() };
     let setup_start = clock.now();
     let map = match &deformation {
         Some((p, ((rest, band), field))) => Some((p, rest.deform(field, &p.display().to_string())?, band)),
