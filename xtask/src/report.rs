@@ -32,6 +32,10 @@ struct Plan {
     wind_seconds: f64,
     wind_fps: f64,
     station_size: u32,
+    /// Meshes (elements along the long side) of the physics curve; the last is the reference.
+    meshes: Vec<u32>,
+    /// Mode counts of the physics curve; the last is the reference.
+    modes: Vec<u32>,
     /// The held-out PSNR the resources table times the training to.
     psnr_threshold_db: f64,
 }
@@ -48,6 +52,8 @@ impl Plan {
                 wind_seconds: 1.0,
                 wind_fps: 10.0,
                 station_size: 48,
+                meshes: vec![6, 12, 24, 48],
+                modes: vec![4, 8, 16, 32],
                 psnr_threshold_db: 25.0,
             }
         } else {
@@ -66,6 +72,8 @@ impl Plan {
                 wind_seconds: 3.0,
                 wind_fps: 10.0,
                 station_size: 128,
+                meshes: vec![6, 8, 12, 16, 24, 32, 48, 64, 96],
+                modes: vec![4, 8, 16, 32, 64, 128],
                 psnr_threshold_db: 30.0,
             }
         }
@@ -348,6 +356,62 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     }
     let latency_commands = r.commands_since(from);
 
+    // Physics speed against error: the static solve's mesh and the simulation's modes.
+    let from = r.log.len();
+    let mut mesh_rows = Vec::new();
+    for m in &plan.meshes {
+        let m = m.to_string();
+        let field = work.join(format!("mesh_{m}.csv"));
+        let v = r.json(&[
+            "physics",
+            "solve",
+            "--scene",
+            s(&scene_toml),
+            "--load",
+            s(&touch_load),
+            "--mesh",
+            &m,
+            "--out",
+            s(&field),
+            "--json",
+        ])?;
+        mesh_rows.push((m, num(&v, "/seconds")?, num(&v, "/max_abs_u_n_m")?, num(&v, "/dofs")? as u64));
+    }
+    let mut mode_rows = Vec::new();
+    for k in &plan.modes {
+        let k = k.to_string();
+        let modes = r.json(&["physics", "modes", "--scene", s(&scene_toml), "--count", &k, "--json"])?;
+        let dir = work.join(format!("modes_{k}"));
+        let (secs, fps) = (plan.wind_seconds.to_string(), plan.wind_fps.to_string());
+        r.run(&[
+            "physics",
+            "simulate",
+            "--scene",
+            s(&scene_toml),
+            "--wind",
+            "high",
+            "--modes",
+            &k,
+            "--seconds",
+            &secs,
+            "--fps",
+            &fps,
+            "--seed",
+            &seed,
+            "--out",
+            s(&dir),
+        ])?;
+        let index: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("index.json"))?)?;
+        let peaks: Vec<f64> = index["frames"]
+            .as_array()
+            .context("index.json has no frames")?
+            .iter()
+            .filter_map(|f| f["max_abs_u_n_m"].as_f64())
+            .collect();
+        mode_rows.push((k, num(&modes, "/seconds")?, peaks));
+    }
+    let physics_commands = r.commands_since(from);
+
     // The report.
     let machine = machine();
     let mut commit =
@@ -472,6 +536,34 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         "| memory traffic | not measured: no hardware counter on this machine's CPU is read by this report |\n\n{setup_commands}"
     )?;
 
+    writeln!(md, "## Physics: speed against error (§e)\n")?;
+    writeln!(
+        md,
+        "The touch's static solve on coarser meshes against the finest (the error of its peak |u_n|), and \
+         the high-wind simulation with fewer modes against the most (the RMS over frames of the difference \
+         in peak |u_n|, relative to the largest peak); time is the solve's, and the modal precompute's.\n"
+    )?;
+    let (ref_peak, ref_modes) =
+        (mesh_rows.last().map(|r| r.2).context("no mesh")?, mode_rows.last().map(|r| r.2.clone()).context("no modes")?);
+    writeln!(md, "| mesh | unknowns | solve s | peak \\|u_n\\| | error of the peak |\n|---|---|---|---|---|")?;
+    let mut mesh_pts = Vec::new();
+    for (m, secs, peak, dofs) in &mesh_rows {
+        let err = (peak - ref_peak).abs() / ref_peak.abs().max(1e-12);
+        writeln!(md, "| {m} | {dofs} | {secs:.3} | {:.2} mm | {:.2} % |", peak * 1e3, 100.0 * err)?;
+        mesh_pts.push((m.clone(), *secs, err));
+    }
+    let largest = ref_modes.iter().copied().fold(1e-12, f64::max);
+    writeln!(md, "\n| modes | precompute s | RMS peak error (of the largest peak) |\n|---|---|---|")?;
+    let mut mode_pts = Vec::new();
+    for (k, secs, peaks) in &mode_rows {
+        let n = peaks.len().min(ref_modes.len()).max(1);
+        let rms = (peaks.iter().zip(&ref_modes).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / n as f64).sqrt() / largest;
+        writeln!(md, "| {k} | {secs:.3} | {:.2} % |", 100.0 * rms)?;
+        mode_pts.push((k.clone(), *secs, rms));
+    }
+    plot_physics(&out.join("physics_speed_vs_error.svg"), &mesh_pts, &mode_pts)?;
+    writeln!(md, "\n![physics speed against error](physics_speed_vs_error.svg)\n\n{physics_commands}")?;
+
     writeln!(md, "## End-to-end latency (paper Fig. 4)\n")?;
     writeln!(md, "The bundled visit (press, drag, pinch on a FlatFrog touchscreen, a WitMotion tilt), replayed lock-step at {size}².\n")?;
     writeln!(md, "| renderer | frames | end to end mean / p50 / p99 ms | render mean ms | physics mean ms |\n|---|---|---|---|---|")?;
@@ -493,7 +585,7 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         md,
         "## Not in this report yet\n\nThe baselines vanilla NeRF and a Plenoxels-style grid, the \
          hierarchical coarse/fine query, the render-server deployment modes (`--serve`/`--connect` over emulated \
-         links) and the physics Pareto curves are not built yet (issue 16); the numerical hard cases are a test \
+         links), the network-against-solver curve and the model-size curves are not built yet (issue 16); the numerical hard cases are a test \
          suite (`crates/runtime/tests/hard_cases.rs`), run by CI."
     )?;
     let path = out.join("README.md");
@@ -515,10 +607,10 @@ pub fn check_quick(root: &Path) -> Result<()> {
             bail!("report --quick: no section {heading:?}");
         }
     }
-    if md.matches("```sh").count() < 4 {
+    if md.matches("```sh").count() < 5 {
         bail!("report --quick: a figure without its commands");
     }
-    for svg in ["fidelity.svg", "speed_vs_error.svg"] {
+    for svg in ["fidelity.svg", "speed_vs_error.svg", "physics_speed_vs_error.svg"] {
         let text = std::fs::read_to_string(dir.join(svg)).with_context(|| format!("report --quick: no {svg}"))?;
         if !text.starts_with("<svg") || text.len() < 2000 {
             bail!("report --quick: {svg} is not a plot ({} bytes)", text.len());
@@ -644,6 +736,47 @@ fn plot_speed(path: &Path, rows: &[(String, Scores, Option<f64>)]) -> Result<()>
             ))
             .map_err(plot_err)?;
     }
+    root.present().map_err(plot_err)?;
+    Ok(())
+}
+
+/// Seconds (log) against relative error (log) of the physics' mesh and mode curves; the
+/// reference points (error 0) are left off.
+fn plot_physics(path: &Path, mesh: &[(String, f64, f64)], modes: &[(String, f64, f64)]) -> Result<()> {
+    let root = SVGBackend::new(path, (640, 400)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let pts: Vec<(f64, f64)> = mesh.iter().chain(modes).filter(|p| p.2 > 0.0).map(|p| (p.1.max(1e-5), p.2)).collect();
+    let (lo_t, hi_t) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.0), b.max(p.0)));
+    let (lo_e, hi_e) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
+    if pts.is_empty() {
+        bail!("no physics points to plot");
+    }
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Physics: seconds against relative error", ("sans-serif", 16))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d((lo_t * 0.5..hi_t * 2.0).log_scale(), (lo_e * 0.5..hi_e * 2.0).log_scale())
+        .map_err(plot_err)?;
+    chart.configure_mesh().x_desc("seconds (log)").y_desc("relative error (log)").draw().map_err(plot_err)?;
+    for (name, rows, colour) in [("mesh", mesh, BLUE), ("modes", modes, RED)] {
+        let line: Vec<(f64, f64)> = rows.iter().filter(|p| p.2 > 0.0).map(|p| (p.1.max(1e-5), p.2)).collect();
+        chart
+            .draw_series(LineSeries::new(line.clone(), colour))
+            .map_err(plot_err)?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
+        for (p, (label, ..)) in line.iter().zip(rows.iter().filter(|p| p.2 > 0.0)) {
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at(*p)
+                        + Circle::new((0, 0), 3, colour.filled())
+                        + Text::new(label.clone(), (5, -5), ("sans-serif", 11)),
+                ))
+                .map_err(plot_err)?;
+        }
+    }
+    chart.configure_series_labels().border_style(BLACK).background_style(WHITE).draw().map_err(plot_err)?;
     root.present().map_err(plot_err)?;
     Ok(())
 }
