@@ -26,6 +26,7 @@ mod bench_perception;
 mod bench_physics;
 mod bench_station;
 mod bench_surface;
+mod link;
 mod report;
 
 use anyhow::{bail, Context, Result};
@@ -52,6 +53,8 @@ fn main() -> Result<()> {
         Some("layering") => layering(&root),
         Some("fetch-lpips") => fetch_lpips(&root, args.iter().any(|a| a == "--force")),
         Some("report") => report::report(&root, &args[1..]),
+        // Started by the report inside a network namespace (link.rs); not for people.
+        Some("link-relay") => link::relay(&args[1..]),
         _ => {
             eprintln!(
                 "usage: cargo xtask <ci | layering | fetch-lpips [--force] | report [--quick] [--out DIR] [--seed S] | bench nerf|deform|physics|perception|display|station|surface [options]>"

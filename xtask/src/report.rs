@@ -18,6 +18,8 @@ use anyhow::{bail, Context, Result};
 use plotters::prelude::*;
 use serde_json::Value;
 
+use crate::link;
+
 /// How deep the touch condition presses the fabric, metres (the demo's press).
 const TOUCH_DEPTH_M: f64 = 0.06;
 
@@ -110,14 +112,37 @@ impl Runner {
     /// Runs a `--json` command and returns its last line as JSON.
     fn json(&mut self, args: &[&str]) -> Result<Value> {
         let text = self.run(args)?;
-        let last = text.lines().rev().find(|l| l.starts_with('{')).context("the command printed no JSON")?;
-        serde_json::from_str(last).with_context(|| format!("JSON of `selvedge {}`", args.join(" ")))
+        last_json(&text, args)
+    }
+
+    /// [`Self::json`] of `program ARGS` (a wrapper such as `ip netns exec NS selvedge …`),
+    /// logged with the binary's path shortened to `selvedge`.
+    fn json_of(&mut self, program: &str, args: &[&str]) -> Result<Value> {
+        let line = format!("{program} {}", args.join(" "));
+        let shown = line.replace(s(&self.bin), "selvedge").replace(&format!("{}/", self.root.display()), "");
+        eprintln!("$ {shown}");
+        self.log.push(shown);
+        let out = Command::new(program)
+            .args(args)
+            .current_dir(&self.root)
+            .output()
+            .with_context(|| format!("could not start {program}"))?;
+        if !out.status.success() {
+            bail!("`{line}` failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr));
+        }
+        last_json(&String::from_utf8_lossy(&out.stdout), args)
     }
 
     /// The command lines logged since `from`, as a Markdown code block.
     fn commands_since(&self, from: usize) -> String {
         format!("```sh\n{}\n```\n", self.log[from..].join("\n"))
     }
+}
+
+/// The last line of `text` that is a JSON object.
+fn last_json(text: &str, args: &[&str]) -> Result<Value> {
+    let last = text.lines().rev().find(|l| l.starts_with('{')).context("the command printed no JSON")?;
+    serde_json::from_str(last).with_context(|| format!("JSON of `{}`", args.join(" ")))
 }
 
 fn s(p: &Path) -> &str {
@@ -356,6 +381,25 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     }
     let latency_commands = r.commands_since(from);
 
+    // Deployment modes: the station local and live, then a render server with a thin
+    // client over loopback, a LAN-like and a cloud-like link.
+    let from = r.log.len();
+    let station: Vec<&str> = vec![
+        "station",
+        "--model",
+        s(&model),
+        "--data",
+        s(&scene),
+        "--size",
+        &size,
+        "--renderer",
+        "surface-cpu",
+        "--surface",
+        s(&sheet),
+    ];
+    let deployments = deployment(&mut r, &station, &hid, &serial, &seed)?;
+    let deployment_commands = r.commands_since(from);
+
     // Physics speed against error: the static solve's mesh and the simulation's modes.
     let from = r.log.len();
     let mut mesh_rows = Vec::new();
@@ -461,6 +505,19 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         nerf.seconds_per_view * 1e3,
         surface_frame
     )?;
+    let e2e_of = |name: &str| {
+        deployments
+            .iter()
+            .find(|d| d.name == name)
+            .and_then(|d| d.report.as_ref())
+            .map(|v| v["end_to_end_ms"]["mean"].as_f64())
+    };
+    if let (Some(Some(lan)), Some(Some(cloud))) = (e2e_of(link::LAN.name), e2e_of(link::CLOUD.name)) {
+        writeln!(
+            md,
+            "| end-to-end latency, LAN → cloud | 36.5 → 123.7 ms | {lan:.1} → {cloud:.1} ms mean (render server + thin client, baked surface on the CPU, {size}²) |"
+        )?;
+    }
     writeln!(md, "The paper's figures come from its GPU testbed; this run's from the machine above.\n")?;
 
     writeln!(md, "## Deformation fidelity (paper Fig. 3)\n")?;
@@ -581,11 +638,12 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         )?;
     }
     writeln!(md, "\n{latency_commands}")?;
+    write_deployments(&mut md, &deployments, &size)?;
+    writeln!(md, "\n{deployment_commands}")?;
     writeln!(
         md,
         "## Not in this report yet\n\nThe baselines vanilla NeRF and a Plenoxels-style grid, the \
-         hierarchical coarse/fine query, the render-server deployment modes (`--serve`/`--connect` over emulated \
-         links), the network-against-solver curve and the model-size curves are not built yet (issue 16); the numerical hard cases are a test \
+         hierarchical coarse/fine query, the network-against-solver curve and the model-size curves are not built yet (issue 16); the numerical hard cases are a test \
          suite (`crates/runtime/tests/hard_cases.rs`), run by CI."
     )?;
     let path = out.join("README.md");
@@ -594,8 +652,158 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// What CI runs: `report --quick`, then the report checked for every section, both plots,
-/// a command block per figure and finite LPIPS scores in the fidelity table.
+/// One deployment mode's run: the client's report (`None`: not measured, and why).
+struct Deployment {
+    name: String,
+    link: String,
+    report: Option<Value>,
+    why_not: Option<String>,
+}
+
+/// The station local and live on the visit, then as a render server with a thin client:
+/// on loopback, and over the emulated LAN-like and cloud-like links (link.rs; root only).
+fn deployment(r: &mut Runner, station: &[&str], hid: &Path, serial: &Path, seed: &str) -> Result<Vec<Deployment>> {
+    let visit = [s(hid), s(serial)];
+    let mut out = Vec::new();
+    let mut local: Vec<&str> = station.to_vec();
+    local.extend(["--realtime", "--replay", visit[0], visit[1], "--headless", "--json"]);
+    let v = r.json(&local)?;
+    out.push(Deployment { name: "local".into(), link: "in process".into(), report: Some(v), why_not: None });
+
+    let ready = std::time::Duration::from_secs(120);
+    let client = |target: &str| -> Vec<String> {
+        ["station", "--connect", target, "--replay", visit[0], visit[1], "--headless", "--json"]
+            .map(String::from)
+            .to_vec()
+    };
+    // Loopback: server and client in this namespace.
+    let mut serve: Vec<&str> = station.to_vec();
+    serve.extend(["--serve", "127.0.0.1:0", "--sessions", "1"]);
+    r.log.push(format!("selvedge {} &", serve.join(" ")).replace(&format!("{}/", r.root.display()), ""));
+    let mut cmd = Command::new(&r.bin);
+    cmd.args(&serve).current_dir(&r.root);
+    let (server, line) = link::spawn_until(cmd, "serving the station on ", ready)?;
+    let addr = line
+        .rsplit("serving the station on ")
+        .next()
+        .and_then(|t| t.split_whitespace().next())
+        .context("no address")?
+        .to_string();
+    let args = client(&addr);
+    let v = r.json(&args.iter().map(String::as_str).collect::<Vec<_>>())?;
+    drop(server);
+    out.push(Deployment { name: "thin client".into(), link: "loopback".into(), report: Some(v), why_not: None });
+
+    let root_user = super::output(&r.root, "id", &["-u"]).map(|u| u.trim() == "0").unwrap_or(false);
+    for p in [link::LAN, link::CLOUD] {
+        let shape = format!("{} ± {} ms each way, {} Mbit/s", p.delay_ms, p.jitter_ms, p.rate_mbit);
+        if !root_user {
+            out.push(Deployment {
+                name: p.name.into(),
+                link: shape,
+                report: None,
+                why_not: Some("not measured: the emulated links need root (network namespaces)".into()),
+            });
+            continue;
+        }
+        let net = link::EmulatedLink::new(&p)?;
+        let server_at = format!("{}:7311", link::SERVER_ADDR);
+        let mut serve: Vec<&str> = station.to_vec();
+        serve.extend(["--serve", &server_at, "--sessions", "1"]);
+        let strip = format!("{}/", r.root.display());
+        r.log.push(format!("ip netns exec {} selvedge {} &", link::SERVER_NS, serve.join(" ")).replace(&strip, ""));
+        let mut cmd = net.command(true, &r.bin, &serve);
+        cmd.current_dir(&r.root);
+        let (server, _) = link::spawn_until(cmd, "serving the station on ", ready)?;
+        let (target, _relay) = if net.delay_by == "relay" {
+            let exe = std::env::current_exe().context("the xtask executable")?;
+            let (d, j) = (p.delay_ms.to_string(), p.jitter_ms.to_string());
+            let relay = [
+                "link-relay",
+                "--listen",
+                "127.0.0.1:7312",
+                "--to",
+                &server_at,
+                "--delay-ms",
+                &d,
+                "--jitter-ms",
+                &j,
+                "--seed",
+                seed,
+            ];
+            r.log.push(format!("ip netns exec {} cargo xtask {} &", link::CLIENT_NS, relay.join(" ")));
+            let (relay, _) = link::spawn_until(net.command(false, &exe, &relay), "relaying", ready)?;
+            ("127.0.0.1:7312".to_string(), Some(relay))
+        } else {
+            (server_at.clone(), None)
+        };
+        let mut args = vec!["netns".to_string(), "exec".into(), link::CLIENT_NS.into(), s(&r.bin).into()];
+        args.extend(client(&target));
+        let v = r.json_of("ip", &args.iter().map(String::as_str).collect::<Vec<_>>())?;
+        drop(server);
+        let shaped =
+            format!("{shape} ({}, tbf rate)", if net.delay_by == "netem" { "tc netem" } else { "delay by the relay" });
+        out.push(Deployment { name: p.name.into(), link: shaped, report: Some(v), why_not: None });
+    }
+    Ok(out)
+}
+
+/// The deployment table.
+fn write_deployments(md: &mut String, rows: &[Deployment], size: &str) -> Result<()> {
+    writeln!(md, "### Deployment modes\n")?;
+    writeln!(
+        md,
+        "The same visit at its own pace on the host clock, the baked surface on the CPU at {size}². *Local* is the station \
+         in one process (input tick → frame complete, the station's own measure); the others are a render server \
+         (`station --serve`) and a thin client (`station --connect`) sending the devices' bytes and decoding the PNG \
+         frames that come back, measured at the client from an input to the first frame that shows it. The links are two \
+         network namespaces joined by a veth pair, rate-limited by `tc tbf`; the delay comes from `tc netem` where the \
+         kernel has it, else from a relay in the client's namespace (`cargo xtask link-relay`, this machine: its kernel \
+         has no sch_netem).\n"
+    )?;
+    writeln!(md, "| deployment | link | end to end mean ± std ms | p50 / p99 ms | frame interval mean ± std ms | frames (skipped) |\n|---|---|---|---|---|---|")?;
+    for d in rows {
+        let Some(v) = &d.report else {
+            writeln!(md, "| {} | {} | {} | | | |", d.name, d.link, d.why_not.as_deref().unwrap_or("not measured"))?;
+            continue;
+        };
+        if d.name == "local" {
+            let l = &v["latency_ms"]["end_to_end"];
+            writeln!(
+                md,
+                "| {} | {} | {:.1} | {:.1} / {:.1} | {:.1} (work per frame) | {} |",
+                d.name,
+                d.link,
+                num(l, "/mean")?,
+                num(l, "/p50")?,
+                num(l, "/p99")?,
+                num(v, "/frame_ms/mean")?,
+                v["frames"]
+            )?;
+        } else {
+            let l = &v["end_to_end_ms"];
+            writeln!(
+                md,
+                "| {} | {} | {:.1} ± {:.1} | {:.1} / {:.1} | {:.1} ± {:.1} | {} ({}) |",
+                d.name,
+                d.link,
+                num(l, "/mean")?,
+                num(v, "/end_to_end_std_ms")?,
+                num(l, "/p50")?,
+                num(l, "/p99")?,
+                num(v, "/frame_interval_ms/mean")?,
+                num(v, "/frame_interval_std_ms")?,
+                v["frames_received"],
+                v["frames_skipped"]
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// What CI runs: `report --quick`, then the report checked for every section, the plots,
+/// a command block per figure, finite LPIPS scores in the fidelity table and every
+/// deployment mode measured (the emulated links need root, as CI has).
 pub fn check_quick(root: &Path) -> Result<()> {
     report(root, &["--quick".to_string()])?;
     let dir = root.join("target/report-quick");
@@ -607,13 +815,22 @@ pub fn check_quick(root: &Path) -> Result<()> {
             bail!("report --quick: no section {heading:?}");
         }
     }
-    if md.matches("```sh").count() < 5 {
+    if md.matches("```sh").count() < 7 {
         bail!("report --quick: a figure without its commands");
     }
     for svg in ["fidelity.svg", "speed_vs_error.svg", "physics_speed_vs_error.svg"] {
         let text = std::fs::read_to_string(dir.join(svg)).with_context(|| format!("report --quick: no {svg}"))?;
         if !text.starts_with("<svg") || text.len() < 2000 {
             bail!("report --quick: {svg} is not a plot ({} bytes)", text.len());
+        }
+    }
+    for mode in ["| local |", "| thin client |", "| LAN-like |", "| cloud-like |"] {
+        let row = md
+            .lines()
+            .find(|l| l.starts_with(mode))
+            .with_context(|| format!("report --quick: no deployment row {mode:?}"))?;
+        if row.contains("not measured") {
+            bail!("report --quick: {row}");
         }
     }
     let rows = md.lines().filter(|l| l.starts_with("| wind ") || l.starts_with("| touch ")).count();

@@ -38,6 +38,15 @@ pub enum RgbaError {
         /// The encoder's error (boxed: it is large).
         source: Box<image::ImageError>,
     },
+    /// PNG bytes held in memory (a frame off the network) are not a PNG the decoder
+    /// accepts, or an image could not be encoded into memory.
+    #[error("{what}: {source}")]
+    Memory {
+        /// What the bytes are (e.g. "frame 12 from 10.0.0.1:7070").
+        what: String,
+        /// The codec's error (boxed: it is large).
+        source: Box<image::ImageError>,
+    },
     /// A pixel buffer does not hold `width × height × channels` values.
     #[error("{what}: buffer has {actual} values, a {width}×{height} image needs {expected}")]
     Length {
@@ -139,6 +148,32 @@ impl RgbaImage {
         .map_err(|e| RgbaError::Write { path: path.into(), source: Box::new(e) })
     }
 
+    /// The image as PNG bytes in memory, compressed for speed rather than size (a frame
+    /// streamed to a thin client: encoding must cost a few milliseconds, not tens).
+    pub fn encode_png(&self) -> Result<Vec<u8>, RgbaError> {
+        use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+        use image::ImageEncoder;
+        check_len("rgba8", self.width, self.height, 4, self.data.len())?;
+        let mut out = Vec::with_capacity(self.data.len() / 2);
+        PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Sub)
+            .write_image(&self.data, self.width, self.height, ExtendedColorType::Rgba8)
+            .map_err(|e| RgbaError::Memory { what: "encoding a PNG in memory".into(), source: Box::new(e) })?;
+        Ok(out)
+    }
+
+    /// Decodes PNG bytes held in memory (any colour type [`Self::load_png`] takes);
+    /// `what` names them in the error.
+    pub fn decode_png(bytes: &[u8], what: &str) -> Result<Self, RgbaError> {
+        let decoded = image::load_from_memory_with_format(bytes, ImageFormat::Png)
+            .map_err(|e| RgbaError::Memory { what: format!("{what}: cannot decode PNG"), source: Box::new(e) })?;
+        let rgba = match decoded {
+            DynamicImage::ImageRgba8(buf) => buf,
+            other => other.to_rgba8(),
+        };
+        let (width, height) = rgba.dimensions();
+        Ok(RgbaImage { width, height, data: rgba.into_raw() })
+    }
+
     /// Builds an image from `width × height × 4` floats in [0, 1] (RGBA, straight alpha):
     /// each value is scaled by 255, rounded to nearest and clamped; NaN becomes 0.
     pub fn from_rgba_f32(width: u32, height: u32, rgba: &[f32]) -> Result<Self, RgbaError> {
@@ -210,6 +245,16 @@ mod tests {
         assert_eq!(&c[0..3], &[1.0, 0.0, 0.0]);
         assert!((c[3] - 0.2).abs() < 1e-6 && (c[4] - 0.2).abs() < 1e-6);
         assert!((c[5] - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn png_bytes_in_memory_round_trip_and_garbage_is_named() {
+        let img = RgbaImage::from_raw(5, 3, (0..60).map(|v| (v * 7 % 256) as u8).collect()).expect("len");
+        let bytes = img.encode_png().expect("encode");
+        assert_eq!(RgbaImage::decode_png(&bytes, "frame 3").expect("decode"), img);
+        let e = RgbaImage::decode_png(&bytes[..bytes.len() / 2], "frame 3").expect_err("truncated");
+        assert!(e.to_string().starts_with("frame 3: cannot decode PNG"), "{e}");
+        assert!(RgbaImage::decode_png(b"not a png", "frame 4").is_err());
     }
 
     #[test]

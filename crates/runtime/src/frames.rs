@@ -34,6 +34,8 @@ pub struct StationFrame {
     pub index: u64,
     /// Clock time the frame is due.
     pub time: Timestamp,
+    /// The newest input tick the frame shows (its aligned device time, same clock).
+    pub input_time: Timestamp,
     /// The picture.
     pub image: RgbaImage,
     /// The update mode.
@@ -139,7 +141,7 @@ impl FrameStage {
         self.pixels.reused += pixels[0] as u64;
         self.pixels.repaired += pixels[1] as u64;
         self.pixels.remarched += pixels[2] as u64;
-        Ok(StationFrame { index, time: now, image: out.image, mode, pixels })
+        Ok(StationFrame { index, time: now, input_time: snap.tick_time, image: out.image, mode, pixels })
     }
 
     /// What renders: `cpu` or the GPU adapter's name.

@@ -145,6 +145,49 @@ impl LatencyBook {
     }
 }
 
+/// One series of durations in its own histogram (same bounds and resolution as the
+/// book's), for measurements outside the station's stages: a link's encode and decode
+/// times, a thin client's end-to-end latency and frame spacing.
+#[derive(Debug, Clone)]
+pub struct Series(Histogram<u64>);
+
+impl Default for Series {
+    fn default() -> Self {
+        Series(histogram())
+    }
+}
+
+impl Series {
+    /// Records `seconds` (clamped as [`LatencyBook::record`] does).
+    pub fn record(&mut self, seconds: f64) {
+        self.0.saturating_record(micros(seconds));
+    }
+
+    /// Mean, p50, p99 in milliseconds (zeros when empty).
+    pub fn summary(&self) -> Percentiles {
+        summarise(&self.0)
+    }
+
+    /// Standard deviation in milliseconds (0 when empty).
+    pub fn std_ms(&self) -> f64 {
+        if self.0.is_empty() {
+            0.0
+        } else {
+            self.0.stdev() / 1e3
+        }
+    }
+
+    /// Samples recorded.
+    pub fn len(&self) -> u64 {
+        self.0.len()
+    }
+
+    /// Whether nothing was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -165,5 +208,18 @@ mod tests {
         assert_eq!(b.count(Stage::EndToEnd), 4);
         assert!(b.summary().end_to_end.p99 <= 3_610_000.0);
         assert_eq!(b.summary().physics, Percentiles::default());
+    }
+
+    #[test]
+    fn a_series_gives_mean_and_spread() {
+        let mut s = Series::default();
+        assert!(s.is_empty() && s.std_ms() == 0.0);
+        for v in [0.010, 0.020, 0.030] {
+            s.record(v);
+        }
+        assert_eq!(s.len(), 3);
+        assert!((s.summary().mean - 20.0).abs() < 0.05, "{:?}", s.summary());
+        // Population standard deviation of 10, 20, 30 ms.
+        assert!((s.std_ms() - 8.165).abs() < 0.05, "{}", s.std_ms());
     }
 }

@@ -12,6 +12,8 @@
 //! - [`station`]: set-up from a [`config::StationConfig`] and the lock-step replay;
 //! - [`live`]: the same stages on threads of their own on the host clock (devices, or a
 //!   recording at its own pace);
+//! - [`remote`]: the station split over a network: a render server (`--serve`) and a
+//!   thin client (`--connect`) that sends device bytes and shows frames;
 //! - [`slot`]: the latest-value slot the threads exchange state through;
 //! - [`run`]: one run as the command line starts it (lock-step or live, headless or in
 //!   the station window, frames to PNG and APNG).
@@ -27,6 +29,7 @@ pub mod live;
 pub mod motion;
 pub mod network_deformer;
 pub mod physics_stage;
+pub mod remote;
 pub mod render_stage;
 pub mod run;
 pub mod slot;

@@ -60,6 +60,9 @@ pub enum EventSource {
         /// Seconds to run on after it.
         tail_s: f64,
     },
+    /// A thin client's devices over the network (`station --serve`): the link's reader
+    /// thread sends their events and sets the run's stop flag when the client leaves.
+    Remote,
     /// No devices: the station shows the artwork at rest (or ringing down).
     None,
 }
@@ -69,6 +72,7 @@ impl std::fmt::Debug for EventSource {
         match self {
             EventSource::Drivers(d) => write!(f, "Drivers({})", d.len()),
             EventSource::Replay { end, .. } => write!(f, "Replay(until {end:?})"),
+            EventSource::Remote => write!(f, "Remote"),
             EventSource::None => write!(f, "None"),
         }
     }
@@ -238,7 +242,7 @@ pub fn run_live(
             drop(player);
             0
         }
-        EventSource::None => 0,
+        EventSource::Remote | EventSource::None => 0,
     };
     let p = p_thread.join().map_err(|_| StationError::Output("the perception thread panicked".into()))?;
     let (motion, m_latency) = m_thread.join().map_err(|_| StationError::Output("the motion thread panicked".into()))?;

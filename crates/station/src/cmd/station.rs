@@ -5,16 +5,28 @@
 //! same frames, bit for bit), or with `--realtime` at their own pace through the live
 //! station's threads; without `--replay` the configured devices drive it until Ctrl-C.
 //! `--headless` writes frames instead of showing them.
+//!
+//! Split over a network: `--serve ADDR` runs the station as a render server for thin
+//! clients (one at a time, `--sessions N` then exit), and `--connect ADDR` is the thin
+//! client at the artwork — its devices (or `--replay`) go to the server, its frames come
+//! back, and it reports the end-to-end latency it saw.
 
+use std::net::TcpListener;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use selvedge_display::gpu::GpuContext;
+use selvedge_display::window::frames::{show_frames, FrameWindowOptions};
+use selvedge_mock::replay::{read_sources, Replay};
 use selvedge_runtime::config::RendererChoice;
+use selvedge_runtime::remote::client::{connect as connect_to, ClientInput, ClientOutput};
+use selvedge_runtime::remote::server::serve as serve_sessions;
 pub use selvedge_runtime::run::{run_station, StationRun};
-use selvedge_runtime::{StationConfig, StationSummary};
+use selvedge_runtime::station::render_pool;
+use selvedge_runtime::{Station, StationConfig, StationSetup, StationSummary};
 
 use crate::output::print_json;
 
@@ -81,6 +93,17 @@ pub struct StationArgs {
     /// Print the summary as one JSON document.
     #[arg(long)]
     pub json: bool,
+    /// Run as a render server for thin clients on this address (HOST:PORT; port 0 picks
+    /// one, printed on stderr).
+    #[arg(long, value_name = "ADDR", conflicts_with_all = ["connect", "realtime", "replay"])]
+    pub serve: Option<String>,
+    /// With --serve: exit after this many client sessions (default: serve until Ctrl-C).
+    #[arg(long, requires = "serve")]
+    pub sessions: Option<u64>,
+    /// Run as a thin client of the render server at this address: send the devices'
+    /// bytes (or --replay at its own pace), show the frames that come back.
+    #[arg(long, value_name = "ADDR", conflicts_with_all = ["model", "surface", "data", "split", "view", "size", "renderer", "threads", "realtime"])]
+    pub connect: Option<String>,
 }
 
 impl StationArgs {
@@ -143,6 +166,12 @@ pub fn run(a: StationArgs) -> Result<()> {
     if a.frames == Some(0) {
         bail!("--frames 0: a run needs at least one frame");
     }
+    if let Some(addr) = &a.serve {
+        return serve(&a, addr);
+    }
+    if let Some(addr) = &a.connect {
+        return connect(&a, addr);
+    }
     let config = a.config()?;
     let run = StationRun {
         replay: a.replay.clone(),
@@ -169,6 +198,101 @@ pub fn run(a: StationArgs) -> Result<()> {
     } else {
         eprintln!("view {} of split {:?} of {}", view.view, view.split, view.path.display());
         print_station(&summary);
+    }
+    Ok(())
+}
+
+/// `--serve ADDR`: sessions until Ctrl-C or `--sessions`; each one's summary printed.
+fn serve(a: &StationArgs, addr: &str) -> Result<()> {
+    let config = a.config()?;
+    let pool = render_pool(config.render.threads)?;
+    let listener = TcpListener::bind(addr).with_context(|| format!("--serve {addr}: cannot listen there"))?;
+    let local = listener.local_addr().context("the listening address")?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
+    // Loaded (and baked, for a surface renderer without a sheet) before the first client
+    // comes, so a bad config fails now; each later session loads afresh.
+    let mut first = Some(StationSetup::load(config.clone())?);
+    eprintln!("serving the station on {local} (Ctrl-C stops)");
+    let make = || match first.take() {
+        Some(setup) => Station::new(setup),
+        None => Station::new(StationSetup::load(config.clone())?),
+    };
+    let mut failed = None;
+    pool.install(|| {
+        serve_sessions(&listener, make, &stop, a.sessions, |s| {
+            if a.json {
+                if let Err(e) = print_json(s) {
+                    failed = Some(e);
+                }
+            } else {
+                eprintln!(
+                    "session with {}: {}; {} inputs in, {} frames out ({} superseded), {:.1} MB, encode {:.1} ms mean",
+                    s.link.client,
+                    s.link.ended,
+                    s.link.inputs,
+                    s.link.frames_sent,
+                    s.link.frames_superseded,
+                    s.link.bytes_sent as f64 / 1e6,
+                    s.link.encode_ms.mean
+                );
+                print_station(&s.station);
+            }
+        })
+    })?;
+    failed.map_or(Ok(()), Err)
+}
+
+/// `--connect ADDR`: the thin client; its report printed.
+fn connect(a: &StationArgs, addr: &str) -> Result<()> {
+    let config = a.config()?;
+    let input = if a.replay.is_empty() {
+        ClientInput::Devices(config.devices.clone())
+    } else {
+        let sources = read_sources(&a.replay, a.descriptor.as_deref()).context("reading the recordings")?;
+        ClientInput::Replay { replay: Replay::new(&sources, Some(0.0)), tail_s: a.tail }
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
+    let frames_dir = config.output.frames_dir.clone();
+    let report = if a.headless {
+        let out = ClientOutput { frames_dir, frames: a.frames, window: None };
+        connect_to(addr, input, &out, &stop)?
+    } else {
+        let ctx = GpuContext::new()?;
+        let size = config.render.size;
+        let opts = FrameWindowOptions {
+            size: [size, size],
+            fullscreen: a.fullscreen,
+            title: format!("Selvedge — {addr}"),
+            closed: Arc::clone(&stop),
+        };
+        let (frames, addr_owned, stop2) = (a.frames, addr.to_string(), Arc::clone(&stop));
+        let (_, report) = show_frames(&ctx, &opts, move |sender| {
+            let out = ClientOutput { frames_dir, frames, window: Some(sender) };
+            connect_to(&addr_owned, input, &out, &stop2)
+        })?;
+        report?
+    };
+    if a.json {
+        print_json(&report)?;
+    } else {
+        let (l, f) = (&report.end_to_end_ms, &report.frame_interval_ms);
+        eprintln!(
+            "{} frames from {} ({} skipped by the server), {} inputs sent, {:.1} MB in {:.1} s",
+            report.frames_received,
+            report.server,
+            report.frames_skipped,
+            report.inputs_sent,
+            report.bytes_received as f64 / 1e6,
+            report.seconds
+        );
+        eprintln!(
+            "end to end ms (input → frame on screen): {:.1} ± {:.1} mean, {:.1} p50, {:.1} p99 over {} inputs; frames every {:.1} ± {:.1} ms",
+            l.mean, report.end_to_end_std_ms, l.p50, l.p99, report.end_to_end_samples, f.mean, report.frame_interval_std_ms
+        );
     }
     Ok(())
 }
