@@ -6,8 +6,10 @@
 //! by the NeRF and by baked surfaces of several texel densities and SH degrees (speed
 //! against error), the fabric deformed by a touch and by low, medium and high wind with
 //! the generator's exact ground truth (deformation fidelity: PSNR, SSIM, LPIPS), the
-//! training's parameters, memory and time to quality (resources), and the station's
-//! latency on the bundled visit. `--quick` is the same report on a 64² scene with 400
+//! training's parameters, memory and time to quality (resources), smaller models on one
+//! budget (model size), the physics' mesh and mode curves, and the station's latency on
+//! the bundled visit, local and as a render server with a thin client over emulated
+//! links (link.rs). `--quick` is the same report on a 64² scene with 400
 //! training steps (CI runs it); without it, the demo's 256² scene trained 300 s, in release.
 
 use std::fmt::Write as _;
@@ -22,6 +24,9 @@ use crate::link;
 
 /// How deep the touch condition presses the fabric, metres (the demo's press).
 const TOUCH_DEPTH_M: f64 = 0.06;
+
+/// The default model's label in the model-size curve.
+const DEFAULT_SIZE: &str = "default (T 2^17, L 8, occupancy 128³)";
 
 /// How big a report is.
 struct Plan {
@@ -40,6 +45,13 @@ struct Plan {
     modes: Vec<u32>,
     /// The held-out PSNR the resources table times the training to.
     psnr_threshold_db: f64,
+    /// March steps across the box diagonal of the samples-per-ray points (the model's own
+    /// 1024 is the NeRF row).
+    samples: Vec<u32>,
+    /// (label, extra `train` flags) of the model-size curve.
+    sizes: Vec<(&'static str, Vec<&'static str>)>,
+    /// The training budget of each model-size variant.
+    size_train: Vec<String>,
 }
 
 impl Plan {
@@ -57,6 +69,13 @@ impl Plan {
                 meshes: vec![6, 12, 24, 48],
                 modes: vec![4, 8, 16, 32],
                 psnr_threshold_db: 25.0,
+                samples: vec![128, 512],
+                sizes: vec![
+                    ("T 2^13", vec!["--log2-table-size", "13"]),
+                    (DEFAULT_SIZE, vec![]),
+                    ("L 4", vec!["--levels", "4"]),
+                ],
+                size_train: vec!["--steps".into(), "150".into()],
             }
         } else {
             Plan {
@@ -77,6 +96,16 @@ impl Plan {
                 meshes: vec![6, 8, 12, 16, 24, 32, 48, 64, 96],
                 modes: vec![4, 8, 16, 32, 64, 128],
                 psnr_threshold_db: 30.0,
+                samples: vec![128, 256, 512, 2048],
+                sizes: vec![
+                    ("T 2^13", vec!["--log2-table-size", "13"]),
+                    ("T 2^15", vec!["--log2-table-size", "15"]),
+                    (DEFAULT_SIZE, vec![]),
+                    ("L 6", vec!["--levels", "6"]),
+                    ("L 4", vec!["--levels", "4"]),
+                    ("occupancy 64³", vec!["--occupancy-resolution", "64"]),
+                ],
+                size_train: vec!["--seconds".into(), "120".into()],
             }
         }
     }
@@ -262,8 +291,35 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
             default_sheet = Some(sheet);
         }
     }
+    for n in &plan.samples {
+        let n = n.to_string();
+        let dir = work.join(format!("nerf_samples_{n}"));
+        let scores = render_scored(&mut r, &model, &scene, "test", &dir, &["--steps-per-diagonal", &n])?;
+        speed.push((format!("NeRF, {n} steps/diagonal"), scores, None));
+    }
     let speed_commands = r.commands_since(from);
     let sheet = default_sheet.context("no bake")?;
+
+    // Model size: smaller tables, fewer levels, a coarser occupancy grid, each variant
+    // trained on the same budget from the same seed.
+    let from = r.log.len();
+    let mut sizes: Vec<SizeRow> = Vec::new();
+    for (k, (label, extra)) in plan.sizes.iter().enumerate() {
+        let m = work.join(format!("size_{k}.safetensors"));
+        let mut args = vec!["train", "--data", s(&scene), "--out", s(&m), "--seed", &seed, "--json"];
+        args.extend(plan.size_train.iter().map(String::as_str));
+        args.extend(extra.iter().copied());
+        let text = r.run(&args)?;
+        let summary = text
+            .lines()
+            .rev()
+            .find_map(|l| serde_json::from_str::<Value>(l).ok())
+            .context("train printed no summary")?;
+        let scores = render_scored(&mut r, &m, &scene, "test", &work.join(format!("size_test_{k}")), &[])?;
+        let bytes = std::fs::metadata(&m).with_context(|| format!("{}", m.display()))?.len();
+        sizes.push(SizeRow { label, parameters: num(&summary, "/parameters")?, bytes, scores });
+    }
+    let size_commands = r.commands_since(from);
 
     // Deformation fidelity: a touch and three winds, against the generator's exact truth.
     let from = r.log.len();
@@ -563,6 +619,8 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     }
     plot_speed(&out.join("speed_vs_error.svg"), &speed)?;
     writeln!(md, "\n![speed against error](speed_vs_error.svg)\n\n{speed_commands}")?;
+    write_sizes(&mut md, &sizes, &plan.size_train.join(" "), &out)?;
+    writeln!(md, "\n{size_commands}")?;
 
     writeln!(md, "## Resources (paper Table 1)\n")?;
     let reached = holdout.iter().find(|h| h.2 >= plan.psnr_threshold_db);
@@ -643,12 +701,101 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     writeln!(
         md,
         "## Not in this report yet\n\nThe baselines vanilla NeRF and a Plenoxels-style grid, the \
-         hierarchical coarse/fine query, the network-against-solver curve and the model-size curves are not built yet (issue 16); the numerical hard cases are a test \
+         hierarchical coarse/fine query and the network-against-solver curve are not built yet (issue 16); the numerical hard cases are a test \
          suite (`crates/runtime/tests/hard_cases.rs`), run by CI."
     )?;
     let path = out.join("README.md");
     std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
     eprintln!("report: {}", path.display());
+    Ok(())
+}
+
+/// One variant of the model-size curve.
+struct SizeRow {
+    label: &'static str,
+    parameters: f64,
+    bytes: u64,
+    scores: Scores,
+}
+
+/// The model-size table, its plot and what it says about the default.
+fn write_sizes(md: &mut String, rows: &[SizeRow], budget: &str, out: &Path) -> Result<()> {
+    writeln!(md, "## Model size: what the scene needs (§6)\n")?;
+    writeln!(
+        md,
+        "Each variant trained `{budget}` from the same seed (shorter than the main model's budget, so the \
+         sweep stays minutes) and scored on the rest test views; the physics mesh and mode counts are the \
+         physics section's curves.\n"
+    )?;
+    writeln!(
+        md,
+        "| model | parameters | file MB | PSNR | SSIM | LPIPS | ms per view |\n|---|---|---|---|---|---|---|"
+    )?;
+    for r in rows {
+        writeln!(
+            md,
+            "| {} | {:.2} M | {:.1} | {:.2} | {:.4} | {:.4} | {:.1} |",
+            r.label,
+            r.parameters / 1e6,
+            r.bytes as f64 / 1e6,
+            r.scores.psnr,
+            r.scores.ssim,
+            r.scores.lpips,
+            r.scores.seconds_per_view * 1e3
+        )?;
+    }
+    let default = rows.iter().find(|r| r.label == DEFAULT_SIZE).context("no default model in the size curve")?;
+    let holding: Vec<&SizeRow> = rows
+        .iter()
+        .filter(|r| r.parameters < default.parameters && r.scores.psnr >= default.scores.psnr - 0.2)
+        .collect();
+    match holding.iter().min_by(|a, b| a.parameters.total_cmp(&b.parameters)) {
+        Some(r) => writeln!(
+            md,
+            "\nSmallest within 0.2 dB of the default at this budget: **{}** ({:.2} M parameters, {:.2} dB vs {:.2}).",
+            r.label,
+            r.parameters / 1e6,
+            r.scores.psnr,
+            default.scores.psnr
+        )?,
+        None => writeln!(md, "\nNo smaller variant holds the default's PSNR within 0.2 dB at this budget.")?,
+    }
+    let points: Vec<(String, f64, f64)> =
+        rows.iter().map(|r| (r.label.to_string(), r.parameters / 1e6, r.scores.psnr)).collect();
+    plot_points(&out.join("model_size.svg"), "Model size: parameters vs PSNR", "parameters, M (log)", &points)?;
+    writeln!(md, "\n![model size](model_size.svg)")?;
+    Ok(())
+}
+
+/// Labelled points, log x against PSNR.
+fn plot_points(path: &Path, caption: &str, x_desc: &str, points: &[(String, f64, f64)]) -> Result<()> {
+    let root = SVGBackend::new(path, (640, 400)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let xs = points.iter().map(|p| p.1).filter(|x| *x > 0.0);
+    let (lo_x, hi_x) = xs.fold((f64::INFINITY, 0.0f64), |(lo, hi), x| (lo.min(x), hi.max(x)));
+    let ys = points.iter().map(|p| p.2).filter(|y| y.is_finite());
+    let (lo_y, hi_y) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| (lo.min(y), hi.max(y)));
+    if !(lo_x.is_finite() && lo_y.is_finite()) {
+        bail!("{}: nothing to plot", path.display());
+    }
+    let mut chart = ChartBuilder::on(&root)
+        .caption(caption, ("sans-serif", 16))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d((lo_x * 0.5..hi_x * 2.0).log_scale(), (lo_y - 1.0)..(hi_y + 1.0))
+        .map_err(plot_err)?;
+    chart.configure_mesh().x_desc(x_desc).y_desc("PSNR (dB)").draw().map_err(plot_err)?;
+    for (label, x, y) in points {
+        chart
+            .draw_series(std::iter::once(
+                EmptyElement::at((*x, *y))
+                    + Circle::new((0, 0), 4, BLUE.filled())
+                    + Text::new(label.clone(), (6, -6), ("sans-serif", 11)),
+            ))
+            .map_err(plot_err)?;
+    }
+    root.present().map_err(plot_err)?;
     Ok(())
 }
 
@@ -808,9 +955,16 @@ pub fn check_quick(root: &Path) -> Result<()> {
     report(root, &["--quick".to_string()])?;
     let dir = root.join("target/report-quick");
     let md = std::fs::read_to_string(dir.join("README.md")).context("report --quick wrote no README.md")?;
-    for heading in
-        ["## Headline", "## Deformation fidelity", "## Speed against error", "## Resources", "## End-to-end latency"]
-    {
+    for heading in [
+        "## Headline",
+        "## Deformation fidelity",
+        "## Speed against error",
+        "## Model size",
+        "## Resources",
+        "## Physics",
+        "## End-to-end latency",
+        "### Deployment modes",
+    ] {
         if !md.contains(heading) {
             bail!("report --quick: no section {heading:?}");
         }
@@ -818,7 +972,7 @@ pub fn check_quick(root: &Path) -> Result<()> {
     if md.matches("```sh").count() < 7 {
         bail!("report --quick: a figure without its commands");
     }
-    for svg in ["fidelity.svg", "speed_vs_error.svg", "physics_speed_vs_error.svg"] {
+    for svg in ["fidelity.svg", "speed_vs_error.svg", "physics_speed_vs_error.svg", "model_size.svg"] {
         let text = std::fs::read_to_string(dir.join(svg)).with_context(|| format!("report --quick: no {svg}"))?;
         if !text.starts_with("<svg") || text.len() < 2000 {
             bail!("report --quick: {svg} is not a plot ({} bytes)", text.len());

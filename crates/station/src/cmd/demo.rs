@@ -303,6 +303,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             renderer: super::render::RendererArg::Surface,
             surface: Some(sheet.clone()),
             naive_warp: false,
+            steps_per_diagonal: None,
             json: false,
         })?;
         score(data, split, out, lpips)

@@ -65,6 +65,10 @@ pub struct RenderArgs {
     /// shading instead of the rotated direction and the deformed normal.
     #[arg(long, requires = "displacement")]
     pub naive_warp: bool,
+    /// Samples per ray: march steps across the box's diagonal (default: the model's, 1024
+    /// for a trained one), for the speed-against-error curve. NeRF renderer only.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(16..=65536))]
+    pub steps_per_diagonal: Option<u32>,
     /// Print one JSON line per view and a summary.
     #[arg(long)]
     pub json: bool,
@@ -120,6 +124,9 @@ pub struct RenderSummary {
 /// Runs the command.
 pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     if a.renderer == RendererArg::Surface {
+        if a.steps_per_diagonal.is_some() {
+            bail!("--steps-per-diagonal sets the NeRF renderer's samples; the baked surface takes none");
+        }
         if a.naive_warp {
             bail!("--naive-warp is a baseline of the NeRF renderer; the baked surface always turns its normals");
         }
@@ -129,6 +136,9 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         bail!("--naive-warp is a baseline of the CPU renderer; leave out --gpu");
     }
     let mut model = checkpoint::load(&a.model)?;
+    if let Some(n) = a.steps_per_diagonal {
+        model.config.steps_per_diagonal = n;
+    }
     match a.appearance {
         Some(super::train::AppearanceArg::Radiance) => model.lighting = None,
         Some(super::train::AppearanceArg::Lit) if model.lighting.is_none() => bail!(

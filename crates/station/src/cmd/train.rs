@@ -8,6 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use selvedge_core::appearance::{fit_dataset_lighting, DatasetLightingError, LightingFit, LightingFitOptions};
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
+use selvedge_core::model::NerfModel;
 use selvedge_core::train::{train_within, Budget, CurvePoint, TrainEvent, Trainer, TrainingSetup};
 use selvedge_core::TrainConfig;
 use selvedge_types::MonotonicClock;
@@ -43,6 +44,16 @@ pub struct TrainArgs {
     /// has a scene.toml, else `radiance`.
     #[arg(long, value_enum)]
     pub appearance: Option<AppearanceArg>,
+    /// Hash-table entries per level as log2 (default 17): a smaller model, e.g. for the
+    /// report's model-size curve.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(8..=24))]
+    pub log2_table_size: Option<u32>,
+    /// Hash-grid levels (default 8), from the base resolution to the finest.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=24))]
+    pub levels: Option<u32>,
+    /// Occupancy-grid cells per axis (default 128).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(8..=1024))]
+    pub occupancy_resolution: Option<u32>,
     /// Print JSON lines (progress, then a summary) instead of a progress bar.
     #[arg(long)]
     pub json: bool,
@@ -137,6 +148,13 @@ pub fn run(a: TrainArgs) -> Result<TrainSummary> {
         eprintln!("warning: no held-out PSNR during training: {problem}");
     }
     let TrainingSetup { data, mut model, holdout, .. } = setup;
+    if a.log2_table_size.is_some() || a.levels.is_some() || a.occupancy_resolution.is_some() {
+        let mut config = model.config;
+        config.grid.log2_table_size = a.log2_table_size.unwrap_or(config.grid.log2_table_size);
+        config.grid.levels = a.levels.unwrap_or(config.grid.levels);
+        config.occupancy_resolution = a.occupancy_resolution.unwrap_or(config.occupancy_resolution);
+        model = NerfModel::new(config, model.aabb, a.seed);
+    }
     let lighting_fit = dataset_lighting(&data, a.appearance)?;
     model.lighting = lighting_fit.map(|f| f.lighting);
     let parameters = model.field.parameter_count();
