@@ -52,6 +52,8 @@ struct Plan {
     sizes: Vec<(&'static str, Vec<&'static str>)>,
     /// The training budget of each model-size variant.
     size_train: Vec<String>,
+    /// Adam steps of the deformation network on the touch, and points on its curve.
+    network_steps: (u32, u32),
 }
 
 impl Plan {
@@ -70,12 +72,9 @@ impl Plan {
                 modes: vec![4, 8, 16, 32],
                 psnr_threshold_db: 25.0,
                 samples: vec![128, 512],
-                sizes: vec![
-                    ("T 2^13", vec!["--log2-table-size", "13"]),
-                    (DEFAULT_SIZE, vec![]),
-                    ("L 4", vec!["--levels", "4"]),
-                ],
-                size_train: vec!["--steps".into(), "150".into()],
+                sizes: vec![("T 2^13", vec!["--log2-table-size", "13"]), (DEFAULT_SIZE, vec![])],
+                size_train: vec!["--steps".into(), "60".into()],
+                network_steps: (300, 3),
             }
         } else {
             Plan {
@@ -106,6 +105,7 @@ impl Plan {
                     ("occupancy 64³", vec!["--occupancy-resolution", "64"]),
                 ],
                 size_train: vec!["--seconds".into(), "120".into()],
+                network_steps: (3000, 6),
             }
         }
     }
@@ -432,6 +432,10 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         ];
         if renderer.starts_with("surface") {
             args.extend(["--surface", s(&sheet)]);
+        } else if quick {
+            // The NeRF on the CPU is half a second a frame even at 48²: CI's check needs
+            // the first second of the visit only.
+            args.extend(["--frames", "30"]);
         }
         latency.push((renderer, r.json(&args)?));
     }
@@ -510,6 +514,22 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
             .collect();
         mode_rows.push((k, num(&modes, "/seconds")?, peaks));
     }
+    let (steps, checkpoints) = (plan.network_steps.0.to_string(), plan.network_steps.1.to_string());
+    let network = r.json(&[
+        "physics",
+        "network",
+        "--scene",
+        s(&scene_toml),
+        "--load",
+        s(&touch_load),
+        "--steps",
+        &steps,
+        "--checkpoints",
+        &checkpoints,
+        "--seed",
+        &seed,
+        "--json",
+    ])?;
     let physics_commands = r.commands_since(from);
 
     // The report.
@@ -676,11 +696,31 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         writeln!(md, "| {k} | {secs:.3} | {:.2} % |", 100.0 * rms)?;
         mode_pts.push((k.clone(), *secs, rms));
     }
-    plot_physics(&out.join("physics_speed_vs_error.svg"), &mesh_pts, &mode_pts)?;
+    writeln!(
+        md,
+        "\nThe deformation network (the paper's path, `deformation = \"network\"` in the station) trained for the same touch \
+         from the mechanics alone, against the solver's field (relative L2 of u_n on a 61² grid); the solver's own solve \
+         took {:.3} s ({} unknowns), the network has {} parameters.\n",
+        num(&network, "/solver_seconds")?,
+        num(&network, "/solver_equations")? as u64,
+        num(&network, "/parameters")? as u64
+    )?;
+    writeln!(md, "| network steps | training s | relative L2 of u_n |\n|---|---|---|")?;
+    let mut network_pts = Vec::new();
+    for p in network["curve"].as_array().context("physics network printed no curve")? {
+        let (steps, secs, err) = (num(p, "/steps")?, num(p, "/seconds")?, num(p, "/relative_l2")?);
+        writeln!(md, "| {steps} | {secs:.2} | {:.2} % |", 100.0 * err)?;
+        network_pts.push((format!("{steps} steps"), secs, err));
+    }
+    plot_physics(&out.join("physics_speed_vs_error.svg"), &mesh_pts, &mode_pts, &network_pts)?;
     writeln!(md, "\n![physics speed against error](physics_speed_vs_error.svg)\n\n{physics_commands}")?;
 
     writeln!(md, "## End-to-end latency (paper Fig. 4)\n")?;
-    writeln!(md, "The bundled visit (press, drag, pinch on a FlatFrog touchscreen, a WitMotion tilt), replayed lock-step at {size}².\n")?;
+    writeln!(
+        md,
+        "The bundled visit (press, drag, pinch on a FlatFrog touchscreen, a WitMotion tilt), replayed lock-step at {size}²{}.\n",
+        if quick { " (the NeRF for its first 30 frames)" } else { "" }
+    )?;
     writeln!(md, "| renderer | frames | end to end mean / p50 / p99 ms | render mean ms | physics mean ms |\n|---|---|---|---|---|")?;
     for (renderer, v) in &latency {
         let l = &v["latency_ms"];
@@ -700,8 +740,8 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     writeln!(md, "\n{deployment_commands}")?;
     writeln!(
         md,
-        "## Not in this report yet\n\nThe baselines vanilla NeRF and a Plenoxels-style grid, the \
-         hierarchical coarse/fine query and the network-against-solver curve are not built yet (issue 16); the numerical hard cases are a test \
+        "## Not in this report yet\n\nThe baselines vanilla NeRF and a Plenoxels-style grid and the \
+         hierarchical coarse/fine query are not built yet (issue 16); the numerical hard cases are a test \
          suite (`crates/runtime/tests/hard_cases.rs`), run by CI."
     )?;
     let path = out.join("README.md");
@@ -1113,10 +1153,16 @@ fn plot_speed(path: &Path, rows: &[(String, Scores, Option<f64>)]) -> Result<()>
 
 /// Seconds (log) against relative error (log) of the physics' mesh and mode curves; the
 /// reference points (error 0) are left off.
-fn plot_physics(path: &Path, mesh: &[(String, f64, f64)], modes: &[(String, f64, f64)]) -> Result<()> {
+fn plot_physics(
+    path: &Path,
+    mesh: &[(String, f64, f64)],
+    modes: &[(String, f64, f64)],
+    network: &[(String, f64, f64)],
+) -> Result<()> {
     let root = SVGBackend::new(path, (640, 400)).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;
-    let pts: Vec<(f64, f64)> = mesh.iter().chain(modes).filter(|p| p.2 > 0.0).map(|p| (p.1.max(1e-5), p.2)).collect();
+    let pts: Vec<(f64, f64)> =
+        mesh.iter().chain(modes).chain(network).filter(|p| p.2 > 0.0).map(|p| (p.1.max(1e-5), p.2)).collect();
     let (lo_t, hi_t) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.0), b.max(p.0)));
     let (lo_e, hi_e) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
     if pts.is_empty() {
@@ -1130,7 +1176,7 @@ fn plot_physics(path: &Path, mesh: &[(String, f64, f64)], modes: &[(String, f64,
         .build_cartesian_2d((lo_t * 0.5..hi_t * 2.0).log_scale(), (lo_e * 0.5..hi_e * 2.0).log_scale())
         .map_err(plot_err)?;
     chart.configure_mesh().x_desc("seconds (log)").y_desc("relative error (log)").draw().map_err(plot_err)?;
-    for (name, rows, colour) in [("mesh", mesh, BLUE), ("modes", modes, RED)] {
+    for (name, rows, colour) in [("mesh", mesh, BLUE), ("modes", modes, RED), ("network", network, GREEN)] {
         let line: Vec<(f64, f64)> = rows.iter().filter(|p| p.2 > 0.0).map(|p| (p.1.max(1e-5), p.2)).collect();
         chart
             .draw_series(LineSeries::new(line.clone(), colour))

@@ -22,7 +22,7 @@ mod local;
 mod train;
 
 pub use local::{LoadSupport, LocalUpdate, LocalUpdateReport};
-pub use train::{relative_l2, Collocation, NetworkTrainer, TrainReport};
+pub use train::{learning_curve, relative_l2, Collocation, LearningPoint, NetworkTrainer, TrainReport};
 
 use encoding::{LevelTap, SplineGridEncoding};
 use jet::Jet;

@@ -107,6 +107,26 @@ fn trained_network_approaches_the_solver_on_a_plate_touch() {
 }
 
 #[test]
+fn the_learning_curve_scores_each_piece_on_its_own_clock() {
+    let sheet = plate(ss(), Prestress::NONE);
+    let solver =
+        SheetSolver::new(sheet.clone(), SheetMesh::with_long_side(16, sheet.size)).unwrap_or_else(|e| panic!("{e}"));
+    let reference = solver.solve(&touch()).unwrap_or_else(|e| panic!("{e}"));
+    let mut tr =
+        NetworkTrainer::new(sheet.clone(), touch(), NetworkConfig::default(), 1).unwrap_or_else(|e| panic!("{e}"));
+    tr.set_batch(128);
+    // A virtual clock that no one advances: the curve's time is the clock's, not the host's.
+    let clock = selvedge_types::VirtualClock::new();
+    let curve = learning_curve(&mut tr, 90, 3, 1e-2, |s, t| reference.sample(s, t)[2], 20, &clock);
+    assert_eq!(curve.iter().map(|p| p.steps).collect::<Vec<_>>(), vec![30, 60, 90]);
+    assert!(curve.iter().all(|p| p.seconds == 0.0 && p.relative_l2.is_finite() && p.loss.is_finite()), "{curve:?}");
+    // Training from the initial guess brings u_n closer to the solver's.
+    assert!(curve[2].relative_l2 < curve[0].relative_l2, "{curve:?}");
+    // More checkpoints than steps: one per step.
+    assert_eq!(learning_curve(&mut tr, 2, 5, 1e-3, |s, t| reference.sample(s, t)[2], 4, &clock).len(), 2);
+}
+
+#[test]
 fn every_entry_that_weights_a_point_of_the_support_is_updatable() {
     let enc = encoding::SplineGridEncoding::new([1.0, 1.2], 4, 5, 2);
     let support = LoadSupport { discs: vec![([0.93, 0.1], 0.04)] };

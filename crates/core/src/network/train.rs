@@ -488,3 +488,47 @@ pub fn relative_l2(net: &DeformationNetwork, reference: impl Fn(f64, f64) -> f64
     }
     (num / den.max(f64::MIN_POSITIVE)).sqrt()
 }
+
+/// One point of a [`learning_curve`]: the network after `steps` steps.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LearningPoint {
+    /// Adam steps so far.
+    pub steps: usize,
+    /// Wall time of the training so far, seconds.
+    pub seconds: f64,
+    /// Relative L2 difference of u_n from the reference (the solver's).
+    pub relative_l2: f64,
+    /// The physics loss of the last batch.
+    pub loss: f64,
+}
+
+/// Trains `trainer` for `steps` Adam steps (the learning rate decaying from `lr` to
+/// `lr / 100` over the whole run) in `checkpoints` equal pieces, scoring u_n against
+/// `reference` on an `n × n` grid after each piece: the network's speed against its
+/// error, for the network-against-solver curve. Time comes from `clock`; the scoring is
+/// not counted in it.
+pub fn learning_curve(
+    trainer: &mut NetworkTrainer,
+    steps: usize,
+    checkpoints: usize,
+    lr: f64,
+    reference: impl Fn(f64, f64) -> f64,
+    n: usize,
+    clock: &dyn selvedge_types::Clock,
+) -> Vec<LearningPoint> {
+    let pieces = checkpoints.clamp(1, steps.max(1));
+    let rate = |done: usize| lr * 0.01f64.powf(done as f64 / steps.max(1) as f64);
+    let size = trainer.sheet().size;
+    let (mut done, mut seconds) = (0usize, 0.0);
+    let mut out = Vec::with_capacity(pieces);
+    for k in 0..pieces {
+        let next = steps * (k + 1) / pieces;
+        let t0 = clock.now();
+        let report = trainer.train_range(next - done, rate(done), rate(next));
+        seconds += clock.now().seconds_since(t0);
+        done = next;
+        let relative_l2 = relative_l2(trainer.network(), &reference, size, n);
+        out.push(LearningPoint { steps: done, seconds, relative_l2, loss: report.total() });
+    }
+    out
+}

@@ -1,15 +1,17 @@
-//! `selvedge physics solve | modes | simulate`: the sheet solver on a scene's fabric
-//! (DESIGN §8 formats): static displacement under a load file, natural frequencies, and
-//! a modal simulation in wind written frame by frame.
+//! `selvedge physics solve | modes | simulate | network`: the sheet solver on a scene's
+//! fabric (DESIGN §8 formats): static displacement under a load file, natural
+//! frequencies, a modal simulation in wind written frame by frame, and the deformation
+//! network trained for a load with its error against the solver as it learns.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
+use selvedge_core::network::{learning_curve, LearningPoint, NetworkConfig, NetworkTrainer};
 use selvedge_physics::wind::{Wind, WindLevel};
 use selvedge_physics::{
-    builtin_materials, solve_static, LoadCase, ModalBasis, Sheet, SheetMesh, SheetSolver, Simulation, SimulationConfig,
-    DEFAULT_MESH,
+    builtin_materials, mesh_for_load, solve_static, LoadCase, ModalBasis, Sheet, SheetMesh, SheetSolver, Simulation,
+    SimulationConfig, DEFAULT_MESH,
 };
 use selvedge_types::load::LoadSpec;
 use selvedge_types::materials::MaterialLibrary;
@@ -34,6 +36,9 @@ enum PhysicsCommand {
     Modes(ModesArgs),
     /// Modal simulation in wind (and an optional constant load), one field per frame.
     Simulate(SimulateArgs),
+    /// Train the deformation network for a load from the mechanics alone, scoring u_n
+    /// against the sheet solver's as it learns (the network-against-solver curve).
+    Network(NetworkArgs),
     /// Fit the rest frame (plane + folds) to a trained density; writes scene.toml and
     /// rest_offset.csv for a dataset that came without them.
     FitSheet(FitSheetArgs),
@@ -129,6 +134,42 @@ struct SolveArgs {
 }
 
 #[derive(Args, Debug, Clone)]
+struct NetworkArgs {
+    /// The fabric; --mesh is the solver reference's mesh (graded around the load).
+    #[command(flatten)]
+    sheet: SheetArgs,
+    /// The load: load.toml (DESIGN §8); its contacts need a radius (the network's loss
+    /// integrates a contact pressure).
+    #[arg(long)]
+    load: PathBuf,
+    /// Adam steps in all.
+    #[arg(long, default_value_t = 3000)]
+    steps: usize,
+    /// Points on the curve (equal pieces of the steps).
+    #[arg(long, default_value_t = 6)]
+    checkpoints: usize,
+    /// Seed of the network's initial weights and collocation.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print a JSON summary.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `physics network --json`.
+#[derive(Debug, Clone, serde::Serialize)]
+struct NetworkSummary {
+    /// The reference solve (assembly, factor, solve), seconds.
+    solver_seconds: f64,
+    /// Its unknowns.
+    solver_equations: usize,
+    /// The network's parameters.
+    parameters: usize,
+    /// Error against the solver as the network learns.
+    curve: Vec<LearningPoint>,
+}
+
+#[derive(Args, Debug, Clone)]
 struct ModesArgs {
     #[command(flatten)]
     sheet: SheetArgs,
@@ -209,6 +250,7 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
         PhysicsCommand::Solve(s) => solve(s),
         PhysicsCommand::Modes(m) => modes(m).map(|_| ()),
         PhysicsCommand::Simulate(s) => simulate(s),
+        PhysicsCommand::Network(n) => network(n),
         PhysicsCommand::FitSheet(f) => fit_sheet(f),
     }
 }
@@ -233,6 +275,47 @@ fn build_solver(a: &SheetArgs) -> Result<SheetSolver> {
 
 fn load_case(path: &Path) -> Result<LoadCase> {
     Ok(LoadCase::from_spec(&LoadSpec::load(path)?))
+}
+
+fn network(a: NetworkArgs) -> Result<()> {
+    if a.steps == 0 || a.checkpoints == 0 {
+        bail!("--steps {} --checkpoints {}: both must be at least 1", a.steps, a.checkpoints);
+    }
+    let load = load_case(&a.load)?;
+    let sheet = load_sheet(&a.sheet)?;
+    let clock = MonotonicClock::new();
+    let t0 = clock.now();
+    let what = || format!("solving {} under {}", a.sheet.scene.display(), a.load.display());
+    let solver = SheetSolver::new(sheet.clone(), mesh_for_load(&sheet, a.sheet.mesh, &load)).with_context(what)?;
+    let reference = solver.solve(&load).with_context(what)?;
+    let solver_seconds = clock.now().seconds_since(t0);
+    let mut trainer = NetworkTrainer::new(sheet, load, NetworkConfig::default(), a.seed)
+        .with_context(|| format!("the deformation network for {}", a.load.display()))?;
+    let curve =
+        learning_curve(&mut trainer, a.steps, a.checkpoints, 1e-2, |s, t| reference.sample(s, t)[2], 60, &clock);
+    let summary = NetworkSummary {
+        solver_seconds,
+        solver_equations: solver.equations(),
+        parameters: trainer.network().parameter_count(),
+        curve,
+    };
+    if a.json {
+        print_json(&summary)?;
+    } else {
+        eprintln!(
+            "solver: {:.3} s, {} unknowns; network: {} parameters",
+            solver_seconds, summary.solver_equations, summary.parameters
+        );
+        for p in &summary.curve {
+            eprintln!(
+                "{:>6} steps  {:>7.1} s  u_n {:.2} % from the solver's",
+                p.steps,
+                p.seconds,
+                100.0 * p.relative_l2
+            );
+        }
+    }
+    Ok(())
 }
 
 fn solve(a: SolveArgs) -> Result<()> {
