@@ -200,6 +200,8 @@ struct Scores {
     ssim: f64,
     lpips: f64,
     seconds_per_view: f64,
+    /// Density samples per ray (the NeRF renderer counts them; 0 for the surface).
+    samples_per_ray: f64,
 }
 
 /// `cargo xtask report`.
@@ -212,6 +214,16 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         None => root.join("docs/report"),
     };
     let plan = Plan::new(quick);
+    // The code is what the build below compiles: read the commit (and whether the tree
+    // differs from it) now, not after the runs, when later edits would be counted.
+    let mut commit =
+        super::output(root, "git", &["rev-parse", "--short", "HEAD"]).unwrap_or_default().trim().to_string();
+    let dirty =
+        super::output(root, "git", &["status", "--porcelain", "--", "crates", "xtask", "Cargo.toml", "Cargo.lock"])
+            .unwrap_or_default();
+    if !dirty.trim().is_empty() {
+        commit.push_str(" (with uncommitted changes)");
+    }
     super::fetch_lpips(root, false)?;
     let profile: &[&str] = if quick { &[] } else { &["--release"] };
     let mut build = vec!["build", "-q", "-p", "selvedge"];
@@ -534,14 +546,6 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
 
     // The report.
     let machine = machine();
-    let mut commit =
-        super::output(root, "git", &["rev-parse", "--short", "HEAD"]).unwrap_or_default().trim().to_string();
-    let dirty =
-        super::output(root, "git", &["status", "--porcelain", "--", "crates", "xtask", "Cargo.toml", "Cargo.lock"])
-            .unwrap_or_default();
-    if !dirty.trim().is_empty() {
-        commit.push_str(" (with uncommitted changes)");
-    }
     let date = super::output(root, "date", &["-u", "+%Y-%m-%d %H:%M UTC"]).unwrap_or_default();
     let mut md = String::new();
     writeln!(md, "# Selvedge evaluation report{}\n", if quick { " (quick)" } else { "" })?;
@@ -554,7 +558,7 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         date.trim()
     )?;
     let high = fidelity.iter().find(|f| f.label == "wind high").context("no high wind")?;
-    let e2e = &latency[0].1["latency_ms"]["end_to_end"];
+    let (e2e_nerf, e2e) = (&latency[0].1["latency_ms"]["end_to_end"], &latency[1].1["latency_ms"]["end_to_end"]);
     writeln!(md, "## Headline, next to the paper's\n")?;
     writeln!(md, "| | paper | Selvedge (this run) |\n|---|---|---|")?;
     writeln!(
@@ -570,14 +574,15 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     )?;
     writeln!(
         md,
-        "| local end-to-end latency (touch → frame) | 36.5 ms | {:.1} ms mean, {:.1} ms p99 (NeRF, {size}², lock-step replay) |",
+        "| local end-to-end latency (touch → frame) | 36.5 ms | {:.1} ms mean, {:.1} ms p99 baked surface; {:.1} ms NeRF (CPU, {size}², lock-step replay) |",
         num(e2e, "/mean")?,
-        num(e2e, "/p99")?
+        num(e2e, "/p99")?,
+        num(e2e_nerf, "/mean")?
     )?;
     let surface_frame = speed[1].1.seconds_per_view * 1e3;
     writeln!(
         md,
-        "| frame time, {res}² view | 41.9 ± 9.8 ms (23.9 FPS, 512², dynamic scaling, GPU) | {:.1} ms NeRF, {:.1} ms baked surface (CPU reference) |\n",
+        "| frame time, {res}² view | 41.9 ± 9.8 ms (23.9 FPS, 512², dynamic scaling, GPU) | {:.1} ms NeRF, {:.1} ms baked surface (CPU reference) |",
         nerf.seconds_per_view * 1e3,
         surface_frame
     )?;
@@ -594,7 +599,7 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
             "| end-to-end latency, LAN → cloud | 36.5 → 123.7 ms | {lan:.1} → {cloud:.1} ms mean (render server + thin client, baked surface on the CPU, {size}²) |"
         )?;
     }
-    writeln!(md, "The paper's figures come from its GPU testbed; this run's from the machine above.\n")?;
+    writeln!(md, "\nThe paper's figures come from its GPU testbed; this run's from the machine above.\n")?;
 
     writeln!(md, "## Deformation fidelity (paper Fig. 3)\n")?;
     writeln!(
@@ -666,9 +671,20 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         )?,
         None => writeln!(md, "| held-out PSNR ≥ {} dB | not reached in this budget |", plan.psnr_threshold_db)?,
     }
+    // No PMU is exposed to this machine (/sys/bus/event_source/devices has no cpu), so
+    // the traffic is an estimate from what each sample must touch.
+    let (levels, features) = grid_shape(&model)?;
+    let per_sample = levels * 8.0 * features * 4.0;
+    let train_gb_s = 2.0 * per_sample * num(&trained, "/samples_per_second")? / 1e9;
+    let pixels = f64::from(plan.res).powi(2);
+    let render_gb_s = per_sample * nerf.samples_per_ray * pixels / nerf.seconds_per_view.max(1e-9) / 1e9;
     writeln!(
         md,
-        "| memory traffic | not measured: no hardware counter on this machine's CPU is read by this report |\n\n{setup_commands}"
+        "| memory traffic (**estimate**: this machine exposes no hardware counter) | training {train_gb_s:.2} GB/s, \
+         rendering {render_gb_s:.2} GB/s of hash-table traffic: {levels} levels × 8 corners × {features} features × 4 B \
+         = {per_sample} B per sample, read forward and written back as a gradient in training, read once per sample in \
+         rendering ({:.1} samples per ray over {res}² rays per view); the MLP's weights stay in cache and are not counted |\n\n{setup_commands}",
+        nerf.samples_per_ray
     )?;
 
     writeln!(md, "## Physics: speed against error (§e)\n")?;
@@ -748,6 +764,24 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
     eprintln!("report: {}", path.display());
     Ok(())
+}
+
+/// (levels, features per level) of a model, from its safetensors header's metadata.
+fn grid_shape(model: &Path) -> Result<(f64, f64)> {
+    use std::io::Read;
+    let mut f = std::fs::File::open(model).with_context(|| format!("opening {}", model.display()))?;
+    let mut len = [0u8; 8];
+    f.read_exact(&mut len).with_context(|| format!("{}: no safetensors header", model.display()))?;
+    let n = usize::try_from(u64::from_le_bytes(len)).context("header length")?;
+    if n > 1 << 24 {
+        bail!("{}: a safetensors header of {n} bytes", model.display());
+    }
+    let mut header = vec![0u8; n];
+    f.read_exact(&mut header).with_context(|| format!("{}: truncated safetensors header", model.display()))?;
+    let header: Value = serde_json::from_slice(&header).with_context(|| format!("{}: header", model.display()))?;
+    let config = header["__metadata__"]["model_config"].as_str().context("no model_config in the metadata")?;
+    let config: Value = serde_json::from_str(config).context("model_config")?;
+    Ok((num(&config, "/grid/levels")?, num(&config, "/grid/features_per_level")?))
 }
 
 /// One variant of the model-size curve.
@@ -1046,6 +1080,7 @@ fn render_scored(r: &mut Runner, model: &Path, data: &Path, split: &str, out: &P
         ssim: num(&eval, "/ssim")?,
         lpips: num(&eval, "/lpips")?,
         seconds_per_view: num(&render, "/seconds_per_view")?,
+        samples_per_ray: render["samples_per_ray"].as_f64().unwrap_or(0.0),
     })
 }
 
