@@ -17,10 +17,15 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{bail, Context, Result};
-use plotters::prelude::*;
 use serde_json::Value;
 
 use crate::link;
+
+mod deployment;
+mod plots;
+
+use deployment::{deployment, write_deployments};
+use plots::{plot_fidelity, plot_physics, plot_points, plot_speed};
 
 /// How deep the touch condition presses the fabric, metres (the demo's press).
 const TOUCH_DEPTH_M: f64 = 0.06;
@@ -361,25 +366,7 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     let mut conditions = vec![(touch_label, touch_field, num(&solved, "/max_abs_u_n_m")?)];
     for level in ["low", "medium", "high"] {
         let dir = work.join(format!("wind_{level}"));
-        let (secs, fps) = (plan.wind_seconds.to_string(), plan.wind_fps.to_string());
-        r.run(&[
-            "physics",
-            "simulate",
-            "--scene",
-            s(&scene_toml),
-            "--wind",
-            level,
-            "--seconds",
-            &secs,
-            "--fps",
-            &fps,
-            "--seed",
-            &seed,
-            "--out",
-            s(&dir),
-        ])?;
-        let index: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("index.json"))?)?;
-        let frames = index["frames"].as_array().context("index.json has no frames")?;
+        let frames = simulate(&mut r, &scene_toml, level, None, &plan, &seed, &dir)?;
         let (file, peak) = frames
             .iter()
             .filter_map(|f| Some((f["file"].as_str()?.to_string(), f["max_abs_u_n_m"].as_f64()?)))
@@ -498,29 +485,7 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         let k = k.to_string();
         let modes = r.json(&["physics", "modes", "--scene", s(&scene_toml), "--count", &k, "--json"])?;
         let dir = work.join(format!("modes_{k}"));
-        let (secs, fps) = (plan.wind_seconds.to_string(), plan.wind_fps.to_string());
-        r.run(&[
-            "physics",
-            "simulate",
-            "--scene",
-            s(&scene_toml),
-            "--wind",
-            "high",
-            "--modes",
-            &k,
-            "--seconds",
-            &secs,
-            "--fps",
-            &fps,
-            "--seed",
-            &seed,
-            "--out",
-            s(&dir),
-        ])?;
-        let index: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("index.json"))?)?;
-        let peaks: Vec<f64> = index["frames"]
-            .as_array()
-            .context("index.json has no frames")?
+        let peaks: Vec<f64> = simulate(&mut r, &scene_toml, "high", Some(&k), &plan, &seed, &dir)?
             .iter()
             .filter_map(|f| f["max_abs_u_n_m"].as_f64())
             .collect();
@@ -841,187 +806,6 @@ fn write_sizes(md: &mut String, rows: &[SizeRow], budget: &str, out: &Path) -> R
     Ok(())
 }
 
-/// Labelled points, log x against PSNR.
-fn plot_points(path: &Path, caption: &str, x_desc: &str, points: &[(String, f64, f64)]) -> Result<()> {
-    let root = SVGBackend::new(path, (640, 400)).into_drawing_area();
-    root.fill(&WHITE).map_err(plot_err)?;
-    let xs = points.iter().map(|p| p.1).filter(|x| *x > 0.0);
-    let (lo_x, hi_x) = xs.fold((f64::INFINITY, 0.0f64), |(lo, hi), x| (lo.min(x), hi.max(x)));
-    let ys = points.iter().map(|p| p.2).filter(|y| y.is_finite());
-    let (lo_y, hi_y) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| (lo.min(y), hi.max(y)));
-    if !(lo_x.is_finite() && lo_y.is_finite()) {
-        bail!("{}: nothing to plot", path.display());
-    }
-    let mut chart = ChartBuilder::on(&root)
-        .caption(caption, ("sans-serif", 16))
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d((lo_x * 0.5..hi_x * 2.0).log_scale(), (lo_y - 1.0)..(hi_y + 1.0))
-        .map_err(plot_err)?;
-    chart.configure_mesh().x_desc(x_desc).y_desc("PSNR (dB)").draw().map_err(plot_err)?;
-    for (label, x, y) in points {
-        chart
-            .draw_series(std::iter::once(
-                EmptyElement::at((*x, *y))
-                    + Circle::new((0, 0), 4, BLUE.filled())
-                    + Text::new(label.clone(), (6, -6), ("sans-serif", 11)),
-            ))
-            .map_err(plot_err)?;
-    }
-    root.present().map_err(plot_err)?;
-    Ok(())
-}
-
-/// One deployment mode's run: the client's report (`None`: not measured, and why).
-struct Deployment {
-    name: String,
-    link: String,
-    report: Option<Value>,
-    why_not: Option<String>,
-}
-
-/// The station local and live on the visit, then as a render server with a thin client:
-/// on loopback, and over the emulated LAN-like and cloud-like links (link.rs; root only).
-fn deployment(r: &mut Runner, station: &[&str], hid: &Path, serial: &Path, seed: &str) -> Result<Vec<Deployment>> {
-    let visit = [s(hid), s(serial)];
-    let mut out = Vec::new();
-    let mut local: Vec<&str> = station.to_vec();
-    local.extend(["--realtime", "--replay", visit[0], visit[1], "--headless", "--json"]);
-    let v = r.json(&local)?;
-    out.push(Deployment { name: "local".into(), link: "in process".into(), report: Some(v), why_not: None });
-
-    let ready = std::time::Duration::from_secs(120);
-    let client = |target: &str| -> Vec<String> {
-        ["station", "--connect", target, "--replay", visit[0], visit[1], "--headless", "--json"]
-            .map(String::from)
-            .to_vec()
-    };
-    // Loopback: server and client in this namespace.
-    let mut serve: Vec<&str> = station.to_vec();
-    serve.extend(["--serve", "127.0.0.1:0", "--sessions", "1"]);
-    r.log.push(format!("selvedge {} &", serve.join(" ")).replace(&format!("{}/", r.root.display()), ""));
-    let mut cmd = Command::new(&r.bin);
-    cmd.args(&serve).current_dir(&r.root);
-    let (server, line) = link::spawn_until(cmd, "serving the station on ", ready)?;
-    let addr = line
-        .rsplit("serving the station on ")
-        .next()
-        .and_then(|t| t.split_whitespace().next())
-        .context("no address")?
-        .to_string();
-    let args = client(&addr);
-    let v = r.json(&args.iter().map(String::as_str).collect::<Vec<_>>())?;
-    drop(server);
-    out.push(Deployment { name: "thin client".into(), link: "loopback".into(), report: Some(v), why_not: None });
-
-    let root_user = super::output(&r.root, "id", &["-u"]).map(|u| u.trim() == "0").unwrap_or(false);
-    for p in [link::LAN, link::CLOUD] {
-        let shape = format!("{} ± {} ms each way, {} Mbit/s", p.delay_ms, p.jitter_ms, p.rate_mbit);
-        if !root_user {
-            out.push(Deployment {
-                name: p.name.into(),
-                link: shape,
-                report: None,
-                why_not: Some("not measured: the emulated links need root (network namespaces)".into()),
-            });
-            continue;
-        }
-        let net = link::EmulatedLink::new(&p)?;
-        let server_at = format!("{}:7311", link::SERVER_ADDR);
-        let mut serve: Vec<&str> = station.to_vec();
-        serve.extend(["--serve", &server_at, "--sessions", "1"]);
-        let strip = format!("{}/", r.root.display());
-        r.log.push(format!("ip netns exec {} selvedge {} &", link::SERVER_NS, serve.join(" ")).replace(&strip, ""));
-        let mut cmd = net.command(true, &r.bin, &serve);
-        cmd.current_dir(&r.root);
-        let (server, _) = link::spawn_until(cmd, "serving the station on ", ready)?;
-        let (target, _relay) = if net.delay_by == "relay" {
-            let exe = std::env::current_exe().context("the xtask executable")?;
-            let (d, j) = (p.delay_ms.to_string(), p.jitter_ms.to_string());
-            let relay = [
-                "link-relay",
-                "--listen",
-                "127.0.0.1:7312",
-                "--to",
-                &server_at,
-                "--delay-ms",
-                &d,
-                "--jitter-ms",
-                &j,
-                "--seed",
-                seed,
-            ];
-            r.log.push(format!("ip netns exec {} cargo xtask {} &", link::CLIENT_NS, relay.join(" ")));
-            let (relay, _) = link::spawn_until(net.command(false, &exe, &relay), "relaying", ready)?;
-            ("127.0.0.1:7312".to_string(), Some(relay))
-        } else {
-            (server_at.clone(), None)
-        };
-        let mut args = vec!["netns".to_string(), "exec".into(), link::CLIENT_NS.into(), s(&r.bin).into()];
-        args.extend(client(&target));
-        let v = r.json_of("ip", &args.iter().map(String::as_str).collect::<Vec<_>>())?;
-        drop(server);
-        let shaped =
-            format!("{shape} ({}, tbf rate)", if net.delay_by == "netem" { "tc netem" } else { "delay by the relay" });
-        out.push(Deployment { name: p.name.into(), link: shaped, report: Some(v), why_not: None });
-    }
-    Ok(out)
-}
-
-/// The deployment table.
-fn write_deployments(md: &mut String, rows: &[Deployment], size: &str) -> Result<()> {
-    writeln!(md, "### Deployment modes\n")?;
-    writeln!(
-        md,
-        "The same visit at its own pace on the host clock, the baked surface on the CPU at {size}². *Local* is the station \
-         in one process (input tick → frame complete, the station's own measure); the others are a render server \
-         (`station --serve`) and a thin client (`station --connect`) sending the devices' bytes and decoding the PNG \
-         frames that come back, measured at the client from an input to the first frame that shows it. The links are two \
-         network namespaces joined by a veth pair, rate-limited by `tc tbf`; the delay comes from `tc netem` where the \
-         kernel has it, else from a relay in the client's namespace (`cargo xtask link-relay`, this machine: its kernel \
-         has no sch_netem).\n"
-    )?;
-    writeln!(md, "| deployment | link | end to end mean ± std ms | p50 / p99 ms | frame interval mean ± std ms | frames (skipped) |\n|---|---|---|---|---|---|")?;
-    for d in rows {
-        let Some(v) = &d.report else {
-            writeln!(md, "| {} | {} | {} | | | |", d.name, d.link, d.why_not.as_deref().unwrap_or("not measured"))?;
-            continue;
-        };
-        if d.name == "local" {
-            let l = &v["latency_ms"]["end_to_end"];
-            writeln!(
-                md,
-                "| {} | {} | {:.1} | {:.1} / {:.1} | {:.1} (work per frame) | {} |",
-                d.name,
-                d.link,
-                num(l, "/mean")?,
-                num(l, "/p50")?,
-                num(l, "/p99")?,
-                num(v, "/frame_ms/mean")?,
-                v["frames"]
-            )?;
-        } else {
-            let l = &v["end_to_end_ms"];
-            writeln!(
-                md,
-                "| {} | {} | {:.1} ± {:.1} | {:.1} / {:.1} | {:.1} ± {:.1} | {} ({}) |",
-                d.name,
-                d.link,
-                num(l, "/mean")?,
-                num(v, "/end_to_end_std_ms")?,
-                num(l, "/p50")?,
-                num(l, "/p99")?,
-                num(v, "/frame_interval_ms/mean")?,
-                num(v, "/frame_interval_std_ms")?,
-                v["frames_received"],
-                v["frames_skipped"]
-            )?;
-        }
-    }
-    Ok(())
-}
-
 /// What CI runs: `report --quick`, then the report checked for every section, the plots,
 /// a command block per figure, finite LPIPS scores in the fidelity table and every
 /// deployment mode measured (the emulated links need root, as CI has).
@@ -1069,6 +853,28 @@ pub fn check_quick(root: &Path) -> Result<()> {
     Ok(())
 }
 
+/// `physics simulate` in `wind` (with `modes` when given) for the plan's seconds and
+/// frame rate into `dir`; its index.json's frames.
+fn simulate(
+    r: &mut Runner,
+    scene_toml: &Path,
+    wind: &str,
+    modes: Option<&str>,
+    plan: &Plan,
+    seed: &str,
+    dir: &Path,
+) -> Result<Vec<Value>> {
+    let (secs, fps) = (plan.wind_seconds.to_string(), plan.wind_fps.to_string());
+    let mut args = vec!["physics", "simulate", "--scene", s(scene_toml), "--wind", wind];
+    if let Some(k) = modes {
+        args.extend(["--modes", k]);
+    }
+    args.extend(["--seconds", &secs, "--fps", &fps, "--seed", seed, "--out", s(dir)]);
+    r.run(&args)?;
+    let index: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("index.json"))?)?;
+    index["frames"].as_array().cloned().context("index.json has no frames")
+}
+
 /// `render` of a split, then `eval` of what it wrote.
 fn render_scored(r: &mut Runner, model: &Path, data: &Path, split: &str, out: &Path, extra: &[&str]) -> Result<Scores> {
     let mut args = vec!["render", "--model", s(model), "--data", s(data), "--split", split, "--out", s(out), "--json"];
@@ -1096,139 +902,4 @@ fn machine() -> String {
         .unwrap_or_else(|| "unknown CPU".into());
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0);
     format!("{cpu}, {cores} cores")
-}
-
-fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow::anyhow!("plotting: {e:?}")
-}
-
-/// PSNR and LPIPS per deformation condition, NeRF against baked surface.
-fn plot_fidelity(path: &Path, rows: &[Fidelity]) -> Result<()> {
-    let root = SVGBackend::new(path, (720, 360)).into_drawing_area();
-    root.fill(&WHITE).map_err(plot_err)?;
-    let (left, right) = root.split_horizontally(360);
-    let n = rows.len();
-    let series = |area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
-                  title: &str,
-                  pick: &dyn Fn(&Scores) -> f64|
-     -> Result<()> {
-        let values: Vec<f64> = rows.iter().flat_map(|r| [pick(&r.nerf), pick(&r.surface), pick(&r.naive)]).collect();
-        let lo = values.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let pad = ((hi - lo) * 0.15).max(1e-3);
-        let mut chart = ChartBuilder::on(area)
-            .caption(title, ("sans-serif", 16))
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(50)
-            .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), (lo - pad)..(hi + pad))
-            .map_err(plot_err)?;
-        let labels: Vec<String> = rows.iter().map(|r| r.label.clone()).collect();
-        chart
-            .configure_mesh()
-            .x_labels(n)
-            .x_label_formatter(&|x| labels.get(x.round() as usize).cloned().unwrap_or_default())
-            .draw()
-            .map_err(plot_err)?;
-        for (k, (name, colour)) in
-            [("NeRF", BLUE), ("baked surface", RED), ("naive warp", RGBColor(120, 120, 120))].into_iter().enumerate()
-        {
-            let which = |r: &Fidelity| match k {
-                0 => pick(&r.nerf),
-                1 => pick(&r.surface),
-                _ => pick(&r.naive),
-            };
-            let pts: Vec<(f64, f64)> = rows.iter().enumerate().map(|(i, r)| (i as f64, which(r))).collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), colour))
-                .map_err(plot_err)?
-                .label(name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
-            chart.draw_series(pts.iter().map(|p| Circle::new(*p, 3, colour.filled()))).map_err(plot_err)?;
-        }
-        chart.configure_series_labels().border_style(BLACK).background_style(WHITE).draw().map_err(plot_err)?;
-        Ok(())
-    };
-    series(&left, "PSNR (dB)", &|s| s.psnr)?;
-    series(&right, "LPIPS (lower is better)", &|s| s.lpips)?;
-    root.present().map_err(plot_err)?;
-    Ok(())
-}
-
-/// Frame time (log scale) against PSNR for every renderer of the speed table.
-fn plot_speed(path: &Path, rows: &[(String, Scores, Option<f64>)]) -> Result<()> {
-    let root = SVGBackend::new(path, (640, 400)).into_drawing_area();
-    root.fill(&WHITE).map_err(plot_err)?;
-    let ms: Vec<f64> = rows.iter().map(|r| r.1.seconds_per_view * 1e3).collect();
-    let (lo_t, hi_t) = (ms.iter().copied().fold(f64::INFINITY, f64::min), ms.iter().copied().fold(0.0, f64::max));
-    let psnr: Vec<f64> = rows.iter().map(|r| r.1.psnr).collect();
-    let (lo_p, hi_p) = (psnr.iter().copied().fold(f64::INFINITY, f64::min), psnr.iter().copied().fold(0.0, f64::max));
-    let mut chart = ChartBuilder::on(&root)
-        .caption("Speed against error: ms per view vs PSNR", ("sans-serif", 16))
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d(((lo_t * 0.5).max(1e-3)..hi_t * 2.0).log_scale(), (lo_p - 1.0)..(hi_p + 1.0))
-        .map_err(plot_err)?;
-    chart.configure_mesh().x_desc("ms per view (log)").y_desc("PSNR (dB)").draw().map_err(plot_err)?;
-    for (k, (label, sc, _)) in rows.iter().enumerate() {
-        let colour = if k == 0 { BLUE } else { RED };
-        let p = (sc.seconds_per_view * 1e3, sc.psnr);
-        chart
-            .draw_series(std::iter::once(
-                EmptyElement::at(p)
-                    + Circle::new((0, 0), 4, colour.filled())
-                    + Text::new(label.clone(), (6, -6), ("sans-serif", 11)),
-            ))
-            .map_err(plot_err)?;
-    }
-    root.present().map_err(plot_err)?;
-    Ok(())
-}
-
-/// Seconds (log) against relative error (log) of the physics' mesh and mode curves; the
-/// reference points (error 0) are left off.
-fn plot_physics(
-    path: &Path,
-    mesh: &[(String, f64, f64)],
-    modes: &[(String, f64, f64)],
-    network: &[(String, f64, f64)],
-) -> Result<()> {
-    let root = SVGBackend::new(path, (640, 400)).into_drawing_area();
-    root.fill(&WHITE).map_err(plot_err)?;
-    let pts: Vec<(f64, f64)> =
-        mesh.iter().chain(modes).chain(network).filter(|p| p.2 > 0.0).map(|p| (p.1.max(1e-5), p.2)).collect();
-    let (lo_t, hi_t) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.0), b.max(p.0)));
-    let (lo_e, hi_e) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
-    if pts.is_empty() {
-        bail!("no physics points to plot");
-    }
-    let mut chart = ChartBuilder::on(&root)
-        .caption("Physics: seconds against relative error", ("sans-serif", 16))
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d((lo_t * 0.5..hi_t * 2.0).log_scale(), (lo_e * 0.5..hi_e * 2.0).log_scale())
-        .map_err(plot_err)?;
-    chart.configure_mesh().x_desc("seconds (log)").y_desc("relative error (log)").draw().map_err(plot_err)?;
-    for (name, rows, colour) in [("mesh", mesh, BLUE), ("modes", modes, RED), ("network", network, GREEN)] {
-        let line: Vec<(f64, f64)> = rows.iter().filter(|p| p.2 > 0.0).map(|p| (p.1.max(1e-5), p.2)).collect();
-        chart
-            .draw_series(LineSeries::new(line.clone(), colour))
-            .map_err(plot_err)?
-            .label(name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
-        for (p, (label, ..)) in line.iter().zip(rows.iter().filter(|p| p.2 > 0.0)) {
-            chart
-                .draw_series(std::iter::once(
-                    EmptyElement::at(*p)
-                        + Circle::new((0, 0), 3, colour.filled())
-                        + Text::new(label.clone(), (5, -5), ("sans-serif", 11)),
-                ))
-                .map_err(plot_err)?;
-        }
-    }
-    chart.configure_series_labels().border_style(BLACK).background_style(WHITE).draw().map_err(plot_err)?;
-    root.present().map_err(plot_err)?;
-    Ok(())
 }
