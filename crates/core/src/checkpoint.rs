@@ -6,6 +6,7 @@
 use crate::appearance::{Appearance, SheetLighting, SH2_COEFFS};
 use crate::config::ModelConfig;
 use crate::field::NerfField;
+use crate::hierarchical::CoarseDensity;
 use crate::model::NerfModel;
 use crate::occupancy::OccupancyGrid;
 use glam::Vec3;
@@ -86,6 +87,15 @@ pub fn to_bytes(model: &NerfModel, extra: &[(String, String)]) -> Result<Vec<u8>
         tensors.push((LIGHTING_TENSOR.into(), Dtype::F32, vec![SH2_COEFFS, 3], f32_bytes(&flat)));
     }
     let mut meta = HashMap::new();
+    if let Some(c) = &model.coarse {
+        let mlp = c.mlp();
+        for l in 0..mlp.layers() {
+            let d = mlp.dims();
+            tensors.push((format!("coarse.l{l}"), Dtype::F32, vec![d[l + 1], d[l]], f32_bytes(mlp.weights(l))));
+        }
+        let shape = CoarseMeta { levels: c.levels(), step_factor: c.step_factor(), dims: mlp.dims().to_vec() };
+        meta.insert(COARSE_KEY.to_string(), serde_json::to_string(&shape).map_err(|e| e.to_string())?);
+    }
     let appearance = if model.lighting.is_some() { Appearance::Lit } else { Appearance::Radiance };
     meta.insert("appearance".to_string(), appearance.name().to_string());
     meta.insert("format".to_string(), FORMAT.to_string());
@@ -215,7 +225,36 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<NerfModel, CheckpointErro
         }
         model.lighting = Some(SheetLighting { coefficients });
     }
+    // Checkpoints without the hierarchical query's decoder have neither key nor tensors.
+    if let Some(text) = md.get(COARSE_KEY) {
+        let shape: CoarseMeta =
+            serde_json::from_str(text).map_err(|e| content(format!("metadata {COARSE_KEY}: {e}")))?;
+        if shape.dims.len() != 3 || shape.dims.iter().any(|&d| d == 0 || d > 4096) {
+            return Err(content(format!("metadata {COARSE_KEY}: widths {:?} are not input, hidden, 1", shape.dims)));
+        }
+        let (d0, d1) = (shape.dims[0], shape.dims[1]);
+        let mut params = vec![0f32; d0 * d1 + d1 * shape.dims[2]];
+        read_f32("coarse.l0", &mut params[..d0 * d1])?;
+        read_f32("coarse.l1", &mut params[d0 * d1..])?;
+        let coarse = CoarseDensity::from_parts(shape.levels, shape.step_factor, &shape.dims, &params)
+            .filter(|c| c.fits(&model))
+            .ok_or_else(|| {
+                content(format!("metadata {COARSE_KEY} {text} does not fit the model's hash grid (levels × features + 1 inputs, one output)"))
+            })?;
+        model.coarse = Some(coarse);
+    }
     Ok(model)
+}
+
+/// The metadata key of the hierarchical query's light decoder.
+pub const COARSE_KEY: &str = "coarse_density";
+
+/// The light decoder's shape as the metadata stores it.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct CoarseMeta {
+    levels: usize,
+    step_factor: u32,
+    dims: Vec<usize>,
 }
 
 /// Rejects configurations that cannot describe a real model (guards allocation sizes too).

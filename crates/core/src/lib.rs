@@ -18,6 +18,7 @@ pub mod config;
 pub mod dataset;
 pub mod deform;
 pub mod field;
+pub mod hierarchical;
 pub mod metrics;
 pub mod model;
 pub mod network;

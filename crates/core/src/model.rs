@@ -28,6 +28,10 @@ pub struct NerfModel {
     /// and relit views are shaded at their new normals ([`crate::appearance`]). `None`:
     /// the `radiance` appearance, the rest shading moves with the texture.
     pub lighting: Option<SheetLighting>,
+    /// The hierarchical query's light decoder, distilled from the trained density
+    /// ([`crate::hierarchical::CoarseDensity::distil`]); `None` until distilled, and then
+    /// every renderer marches with the occupancy grid alone.
+    pub coarse: Option<crate::hierarchical::CoarseDensity>,
 }
 
 impl NerfModel {
@@ -40,7 +44,7 @@ impl NerfModel {
 
     /// Assembles a model from loaded parts.
     pub fn from_parts(config: ModelConfig, aabb: Aabb, field: NerfField, occupancy: OccupancyGrid) -> Self {
-        NerfModel { config, aabb, cube: UnitCube::for_box(&aabb), field, occupancy, lighting: None }
+        NerfModel { config, aabb, cube: UnitCube::for_box(&aabb), field, occupancy, lighting: None, coarse: None }
     }
 
     /// Density σ at world points, evaluated in batches; 0 outside the scene box (the

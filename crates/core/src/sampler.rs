@@ -68,11 +68,27 @@ pub fn walk_lattice(
     grid: &OccupancyGrid,
     params: MarchParams,
     jitter: f32,
+    visit: impl FnMut(f32, Vec3, [u32; 3]) -> LatticePoint,
+) -> usize {
+    walk_lattice_within(ray, grid, params, jitter, (f32::NEG_INFINITY, f32::INFINITY), visit)
+}
+
+/// [`walk_lattice`] over the lattice points with a ≤ t ≤ b only, starting at the first
+/// one (the points before `a` are neither visited nor counted towards `max_samples`):
+/// what the hierarchical query's fine pass walks inside a ray's critical interval.
+#[inline]
+pub fn walk_lattice_within(
+    ray: &Ray,
+    grid: &OccupancyGrid,
+    params: MarchParams,
+    jitter: f32,
+    (a, b): (f32, f32),
     mut visit: impl FnMut(f32, Vec3, [u32; 3]) -> LatticePoint,
 ) -> usize {
     let Some((t0, t1)) = grid.aabb().intersect(ray) else {
         return 0;
     };
+    let (t0, t1) = (t0.max(a), t1.min(b));
     let step = params.step;
     if step.is_nan() || step <= 0.0 || !ray.dir.is_finite() || !ray.origin.is_finite() {
         return 0;
@@ -197,6 +213,12 @@ pub trait Sampler: Sync {
     /// all of them, or with `range` = (a, b) only those with a ≤ t ≤ b, exactly the points
     /// a whole march takes there (a NaN bound leaves that side open).
     fn sample(&self, ray: &Ray, params: MarchParams, range: Option<(f32, f32)>, out: &mut RaySamples);
+
+    /// Appends the samples of `ray`'s lattice t = (k + ½)·step with a ≤ t ≤ b, walked from
+    /// `a` directly (points before it are not visited, nor counted towards `max_samples`):
+    /// the fine pass of the hierarchical query, inside a critical interval the coarse pass
+    /// found.
+    fn sample_within(&self, ray: &Ray, params: MarchParams, range: (f32, f32), out: &mut RaySamples);
 }
 
 /// The scene as trained: lattice points in occupied cells.
@@ -216,14 +238,7 @@ impl Sampler for StaticSampler<'_> {
     fn sample(&self, ray: &Ray, params: MarchParams, range: Option<(f32, f32)>, out: &mut RaySamples) {
         let grid = self.grid;
         let Some((a, b)) = range.map(|(a, b)| open_range(a, b)) else {
-            walk_lattice(ray, grid, params, 0.5, |t, p, c| {
-                if grid.is_occupied_index(grid.index(c)) {
-                    out.samples.push(RaySample::plain(t, p, ray.dir));
-                    LatticePoint::Sampled
-                } else {
-                    LatticePoint::EmptyCell
-                }
-            });
+            walk_lattice(ray, grid, params, 0.5, |t, p, c| self.visit(ray, t, p, c, out));
             return;
         };
         walk_lattice(ray, grid, params, 0.5, |t, p, c| {
@@ -242,6 +257,22 @@ impl Sampler for StaticSampler<'_> {
                 LatticePoint::EmptyCell
             }
         });
+    }
+
+    fn sample_within(&self, ray: &Ray, params: MarchParams, range: (f32, f32), out: &mut RaySamples) {
+        let range = open_range(range.0, range.1);
+        walk_lattice_within(ray, self.grid, params, 0.5, range, |t, p, c| self.visit(ray, t, p, c, out));
+    }
+}
+
+impl StaticSampler<'_> {
+    fn visit(&self, ray: &Ray, t: f32, p: Vec3, c: [u32; 3], out: &mut RaySamples) -> LatticePoint {
+        if self.grid.is_occupied_index(self.grid.index(c)) {
+            out.samples.push(RaySample::plain(t, p, ray.dir));
+            LatticePoint::Sampled
+        } else {
+            LatticePoint::EmptyCell
+        }
     }
 }
 

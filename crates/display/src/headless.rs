@@ -46,6 +46,9 @@ pub struct ViewWritten {
     pub seconds: f64,
     /// Density samples per ray (CPU renderer; 0 on the GPU, which does not count them).
     pub samples_per_ray: f64,
+    /// Light-decoder samples per ray of the hierarchical query's coarse pass (CPU; 0
+    /// without it).
+    pub coarse_samples_per_ray: f64,
 }
 
 /// What [`render_split`] did.
@@ -57,6 +60,8 @@ pub struct SplitRendered {
     pub seconds_per_view: f64,
     /// Mean density samples per ray.
     pub samples_per_ray: f64,
+    /// Mean light-decoder samples per ray (the hierarchical query's coarse pass).
+    pub coarse_samples_per_ray: f64,
     /// How the deformed samples were mapped, over all views (CPU renderer).
     pub map_stats: MapStats,
 }
@@ -128,11 +133,19 @@ pub fn render_frames(
         save_view(&view, &path).map_err(|source| SplitError::Write { path: path.clone(), source })?;
         done.views += 1;
         done.samples_per_ray += view.samples_per_ray();
-        on_view(&ViewWritten { name: f.name.clone(), path, seconds, samples_per_ray: view.samples_per_ray() });
+        done.coarse_samples_per_ray += view.coarse_samples_per_ray();
+        on_view(&ViewWritten {
+            name: f.name.clone(),
+            path,
+            seconds,
+            samples_per_ray: view.samples_per_ray(),
+            coarse_samples_per_ray: view.coarse_samples_per_ray(),
+        });
     }
     let n = done.views.max(1) as f64;
     done.seconds_per_view = clock.now().seconds_since(start) / n;
     done.samples_per_ray /= n;
+    done.coarse_samples_per_ray /= n;
     Ok(done)
 }
 
@@ -149,6 +162,7 @@ mod tests {
             depth: vec![1.0, 2.0],
             density_samples: 0,
             colour_samples: 0,
+            coarse_samples: 0,
         };
         let dir = tempfile::tempdir().expect("tempdir");
         let p = dir.path().join("v.png");

@@ -262,6 +262,7 @@ pub fn render_mesh(sheet: &BakedSheet, mesh: &SheetMesh, camera: &Camera, opts: 
         depth: vec![0.0; (w * h) as usize],
         density_samples: 0,
         colour_samples: 0,
+        coarse_samples: 0,
     };
     for (b, rgba, depth) in tiles {
         let (bi, bj) = ((b % tx) as u32, (b / tx) as u32);

@@ -22,6 +22,7 @@ use serde_json::Value;
 use crate::link;
 
 mod deployment;
+mod hierarchical;
 mod plots;
 
 use deployment::{deployment, write_deployments};
@@ -207,6 +208,8 @@ struct Scores {
     seconds_per_view: f64,
     /// Density samples per ray (the NeRF renderer counts them; 0 for the surface).
     samples_per_ray: f64,
+    /// Light-decoder samples per ray of the hierarchical query (0 without it).
+    coarse_samples_per_ray: f64,
 }
 
 /// `cargo xtask report`.
@@ -337,6 +340,16 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
         sizes.push(SizeRow { label, parameters: num(&summary, "/parameters")?, bytes, scores });
     }
     let size_commands = r.commands_since(from);
+
+    // The hierarchical query on every model trained above.
+    let from = r.log.len();
+    let mut query_models = vec![(format!("default, {}", plan.train.join(" ")), model.clone(), nerf, true)];
+    for (k, row) in sizes.iter().enumerate() {
+        let m = work.join(format!("size_{k}.safetensors"));
+        query_models.push((format!("{}, {}", row.label, plan.size_train.join(" ")), m, row.scores, false));
+    }
+    let query_rows = hierarchical::measure(&mut r, &work, &scene, &query_models)?;
+    let query_commands = r.commands_since(from);
 
     // Deformation fidelity: a touch and three winds, against the generator's exact truth.
     let from = r.log.len();
@@ -611,6 +624,7 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     writeln!(md, "\n![speed against error](speed_vs_error.svg)\n\n{speed_commands}")?;
     write_sizes(&mut md, &sizes, &plan.size_train.join(" "), &out)?;
     writeln!(md, "\n{size_commands}")?;
+    hierarchical::write(&mut md, &query_rows, plan.res, &query_commands)?;
 
     writeln!(md, "## Resources (paper Table 1)\n")?;
     let reached = holdout.iter().find(|h| h.2 >= plan.psnr_threshold_db);
@@ -887,6 +901,7 @@ fn render_scored(r: &mut Runner, model: &Path, data: &Path, split: &str, out: &P
         lpips: num(&eval, "/lpips")?,
         seconds_per_view: num(&render, "/seconds_per_view")?,
         samples_per_ray: render["samples_per_ray"].as_f64().unwrap_or(0.0),
+        coarse_samples_per_ray: render["coarse_samples_per_ray"].as_f64().unwrap_or(0.0),
     })
 }
 

@@ -16,7 +16,7 @@ use glam::{DMat3, DVec3, Vec3};
 use super::canonical_map::{SampleMap, SheetDeformation};
 use super::polar::polar_decomposition;
 use crate::occupancy::OccupancyGrid;
-use crate::sampler::{open_range, walk_lattice, LatticePoint, MarchParams, RaySample, RaySamples, Sampler};
+use crate::sampler::{open_range, walk_lattice_within, LatticePoint, MarchParams, RaySample, RaySamples, Sampler};
 use selvedge_types::camera::Ray;
 
 /// The view direction the colour network sees for `sample`: Rᵀ·dir with R the polar
@@ -160,8 +160,26 @@ impl<'a> DeformedSampler<'a> {
         rest_normals: &mut Vec<DVec3>,
         stats: &mut MapStats,
     ) -> usize {
+        let all = (f32::NEG_INFINITY, f32::INFINITY);
+        self.march_within(ray, params, jitter, all, out, gradients, rest_normals, stats)
+    }
+
+    /// [`DeformedSampler::march`] over the lattice points with a ≤ t ≤ b only, walked
+    /// from `a` ([`walk_lattice_within`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn march_within(
+        &self,
+        ray: &Ray,
+        params: MarchParams,
+        jitter: f32,
+        range: (f32, f32),
+        out: &mut Vec<RaySample>,
+        gradients: &mut Vec<DMat3>,
+        rest_normals: &mut Vec<DVec3>,
+        stats: &mut MapStats,
+    ) -> usize {
         let grid = self.grid;
-        walk_lattice(ray, grid, params, jitter, |t, p, c| {
+        walk_lattice_within(ray, grid, params, jitter, range, |t, p, c| {
             let i = grid.index(c);
             if !self.is_marked(i) {
                 if grid.is_occupied_index(i) {
@@ -224,5 +242,11 @@ impl Sampler for DeformedSampler<'_> {
             }
             out.samples.truncate(k);
         }
+    }
+
+    fn sample_within(&self, ray: &Ray, params: MarchParams, range: (f32, f32), out: &mut RaySamples) {
+        let range = open_range(range.0, range.1);
+        let o = out;
+        self.march_within(ray, params, 0.5, range, &mut o.samples, &mut o.gradients, &mut o.rest_normals, &mut o.stats);
     }
 }

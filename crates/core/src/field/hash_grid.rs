@@ -206,10 +206,34 @@ impl HashGrid {
         }
     }
 
+    /// Encodes a block of positions on the first `levels` levels only (clamped to L):
+    /// `out` is row-major `[n × levels·F]`. The hierarchical query's coarse pass reads the
+    /// coarse levels (small, dense tables that stay in cache) and nothing finer.
+    pub fn encode_levels_batch(&self, positions: &[[f32; 3]], levels: usize, out: &mut [f32]) {
+        let levels = levels.min(self.levels.len());
+        match self.features() {
+            1 => self.encode_levels_f::<1>(positions, levels, out),
+            2 => self.encode_levels_f::<2>(positions, levels, out),
+            4 => self.encode_levels_f::<4>(positions, levels, out),
+            8 => self.encode_levels_f::<8>(positions, levels, out),
+            f => {
+                let mut full = vec![0f32; self.output_dim()];
+                for (p, o) in positions.iter().zip(out.chunks_exact_mut(levels * f)) {
+                    self.encode(*p, &mut full);
+                    o.copy_from_slice(&full[..levels * f]);
+                }
+            }
+        }
+    }
+
     fn encode_batch_f<const F: usize>(&self, positions: &[[f32; 3]], out: &mut [f32]) {
-        let d = self.output_dim();
+        self.encode_levels_f::<F>(positions, self.levels.len(), out);
+    }
+
+    fn encode_levels_f<const F: usize>(&self, positions: &[[f32; 3]], levels: usize, out: &mut [f32]) {
+        let d = levels * F;
         let table: &[[f32; F]] = self.params.as_chunks::<F>().0;
-        for (l, level) in self.levels.iter().enumerate() {
+        for (l, level) in self.levels[..levels].iter().enumerate() {
             for (p, o) in positions.iter().zip(out.chunks_exact_mut(d)) {
                 let (idx, _, w) = level.cell(*p);
                 let mut acc = [0f32; F];

@@ -42,12 +42,36 @@ pub struct RenderOptions {
     /// network sees the world view direction (no Rᵀ) and a lit model keeps each sample's
     /// rest shading (no deformed normal), as a plain displacement warp would.
     pub naive_warp: bool,
+    /// How each ray's samples are found.
+    pub query: Query,
 }
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        RenderOptions { samples_per_round: 16, min_weight: 1e-5, lighting: None, naive_warp: false }
+        RenderOptions {
+            samples_per_round: 16,
+            min_weight: 1e-5,
+            lighting: None,
+            naive_warp: false,
+            query: Query::Occupancy,
+        }
     }
+}
+
+/// How a renderer finds the samples of a ray.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Query {
+    /// Every lattice point in an occupied cell of the occupancy grid, at the model's step.
+    #[default]
+    Occupancy,
+    /// The paper's hierarchical query ([`crate::hierarchical`]): a coarse pass with the
+    /// light decoder finds each ray's critical interval, the fine pass samples only there,
+    /// at the model's step divided by `refine` in the bins of high coarse weight. A model
+    /// without a distilled decoder ([`NerfModel::coarse`]) marches as `Occupancy`.
+    Hierarchical {
+        /// Step division in the important bins (1: the model's step everywhere).
+        refine: u32,
+    },
 }
 
 impl RenderOptions {
@@ -77,12 +101,19 @@ pub struct RenderedView {
     pub density_samples: u64,
     /// Colour evaluations over all rays.
     pub colour_samples: u64,
+    /// Light-decoder evaluations of the hierarchical query's coarse pass (0 without it).
+    pub coarse_samples: u64,
 }
 
 impl RenderedView {
     /// Mean density samples per pixel.
     pub fn samples_per_ray(&self) -> f64 {
         self.density_samples as f64 / (self.width as f64 * self.height as f64).max(1.0)
+    }
+
+    /// Mean light-decoder samples per pixel (the hierarchical query's coarse pass).
+    pub fn coarse_samples_per_ray(&self) -> f64 {
+        self.coarse_samples as f64 / (self.width as f64 * self.height as f64).max(1.0)
     }
 }
 

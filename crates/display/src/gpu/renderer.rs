@@ -496,6 +496,7 @@ impl FrameTarget {
             depth: read_back(ctx, &depth_read)?,
             density_samples: 0,
             colour_samples: 0,
+            coarse_samples: 0,
         })
     }
 }

@@ -601,7 +601,15 @@ impl SurfaceTarget {
         };
         let rgba = bytemuck::pod_collect_to_vec(&read_texture(ctx, &self.colour, 16, self.width, self.height)?);
         let depth = bytemuck::pod_collect_to_vec(&read_texture(ctx, distance, 4, self.width, self.height)?);
-        Ok(RenderedView { width: self.width, height: self.height, rgba, depth, density_samples: 0, colour_samples: 0 })
+        Ok(RenderedView {
+            width: self.width,
+            height: self.height,
+            rgba,
+            depth,
+            density_samples: 0,
+            colour_samples: 0,
+            coarse_samples: 0,
+        })
     }
 
     /// Reads the last drawn image of an 8-bit display target back (RGBA, rows unpadded;

@@ -483,8 +483,15 @@ impl RayCache {
         };
         self.camera = plan.store.then_some(cam);
         self.generation += 1;
-        let view =
-            RenderedView { width: cam.width, height: cam.height, rgba, depth, density_samples, colour_samples: 0 };
+        let view = RenderedView {
+            width: cam.width,
+            height: cam.height,
+            rgba,
+            depth,
+            density_samples,
+            colour_samples: 0,
+            coarse_samples: 0,
+        };
         Ok((view, counts))
     }
 

@@ -304,6 +304,9 @@ pub fn run(a: DemoArgs) -> Result<()> {
             surface: Some(sheet.clone()),
             naive_warp: false,
             steps_per_diagonal: None,
+            query: super::render::QueryArg::Occupancy,
+            refine: 2,
+            coarse_levels: None,
             json: false,
         })?;
         score(data, split, out, lpips)

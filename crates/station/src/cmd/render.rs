@@ -9,7 +9,7 @@ use clap::Args;
 use selvedge_core::checkpoint;
 use selvedge_core::dataset::Dataset;
 use selvedge_core::deform::{BandMeasurement, MapStats, RestSheet};
-use selvedge_core::render::RenderOptions;
+use selvedge_core::render::{Query, RenderOptions};
 use selvedge_display::headless::{render_split, GpuViews};
 use selvedge_types::scene::DisplacementField;
 use selvedge_types::{Clock, MonotonicClock};
@@ -69,9 +69,49 @@ pub struct RenderArgs {
     /// for a trained one), for the speed-against-error curve. NeRF renderer only.
     #[arg(long, value_parser = clap::value_parser!(u32).range(16..=65536))]
     pub steps_per_diagonal: Option<u32>,
+    /// How rays find their samples: every lattice point in an occupied cell of the
+    /// occupancy grid, or the paper's hierarchical query (a coarse pass on the hash
+    /// grid's coarse levels with a light decoder finds each ray's critical interval, the
+    /// fine pass samples only there). A model trained before the decoder existed has it
+    /// distilled first (seconds). NeRF renderer, CPU.
+    #[arg(long, value_enum, default_value_t = QueryArg::Occupancy)]
+    pub query: QueryArg,
+    /// With --query hierarchical: the fine step is divided by this in the bins of high
+    /// coarse weight (importance sampling; 1: the model's step everywhere).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=16))]
+    pub refine: u32,
+    /// With --query hierarchical: distil the light decoder anew reading this many of the
+    /// hash grid's coarsest levels (default: the model's own decoder, or 6).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=32))]
+    pub coarse_levels: Option<u32>,
     /// Print one JSON line per view and a summary.
     #[arg(long)]
     pub json: bool,
+}
+
+/// How the NeRF renderer finds a ray's samples.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QueryArg {
+    /// The occupancy grid's occupied cells at the model's step.
+    Occupancy,
+    /// The hierarchical coarse/fine query.
+    Hierarchical,
+}
+
+/// The light decoder a hierarchical render used.
+#[derive(Debug, serde::Serialize)]
+pub struct CoarseSummary {
+    /// Hash levels it reads.
+    pub levels: usize,
+    /// Coarse step in fine steps.
+    pub step_factor: u32,
+    /// Step division in the important bins.
+    pub refine: u32,
+    /// Seconds spent distilling it here (0 when the model had one).
+    pub distil_seconds: f64,
+    /// Its fit, when distilled here.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fit: Option<selvedge_core::hierarchical::DistilReport>,
 }
 
 /// The renderers a view can be drawn with.
@@ -114,11 +154,16 @@ pub struct RenderSummary {
     pub seconds_per_view: f64,
     /// Mean density samples per ray (CPU renderer; the GPU renderer does not count them).
     pub samples_per_ray: f64,
+    /// Mean light-decoder samples per ray of the hierarchical query's coarse pass.
+    pub coarse_samples_per_ray: f64,
     /// "cpu", or "gpu: <adapter name>".
     pub renderer: String,
     /// Present when rendered with `--displacement`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deformed: Option<DeformedSummary>,
+    /// Present when rendered with `--query hierarchical`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hierarchical: Option<CoarseSummary>,
 }
 
 /// Runs the command.
@@ -130,7 +175,13 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         if a.naive_warp {
             bail!("--naive-warp is a baseline of the NeRF renderer; the baked surface always turns its normals");
         }
+        if a.query != QueryArg::Occupancy {
+            bail!("--query chooses how the NeRF renderer samples rays; the baked surface marches none");
+        }
         return run_surface(&a);
+    }
+    if a.query == QueryArg::Hierarchical && a.gpu {
+        bail!("--query hierarchical renders on the CPU; leave out --gpu");
     }
     if a.naive_warp && a.gpu {
         bail!("--naive-warp is a baseline of the CPU renderer; leave out --gpu");
@@ -139,6 +190,10 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
     if let Some(n) = a.steps_per_diagonal {
         model.config.steps_per_diagonal = n;
     }
+    let hierarchical = match a.query {
+        QueryArg::Occupancy => None,
+        QueryArg::Hierarchical => Some(prepare_coarse(&mut model, &a)?),
+    };
     match a.appearance {
         Some(super::train::AppearanceArg::Radiance) => model.lighting = None,
         Some(super::train::AppearanceArg::Lit) if model.lighting.is_none() => bail!(
@@ -190,7 +245,11 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         .with_context(|| format!("loading cameras of split {:?} of {}", a.split, a.data.display()))?;
     let clock = MonotonicClock::new();
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let opts = RenderOptions { lighting: relit, naive_warp: a.naive_warp, ..RenderOptions::default() };
+    let query = match a.query {
+        QueryArg::Occupancy => Query::Occupancy,
+        QueryArg::Hierarchical => Query::Hierarchical { refine: a.refine },
+    };
+    let opts = RenderOptions { lighting: relit, naive_warp: a.naive_warp, query, ..RenderOptions::default() };
     let setup_start = clock.now();
     let map = match &deformation {
         Some((p, ((rest, band), field))) => Some((p, rest.deform(field, &p.display().to_string())?, band)),
@@ -267,8 +326,10 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         views: done.views,
         seconds_per_view: done.seconds_per_view,
         samples_per_ray: done.samples_per_ray,
+        coarse_samples_per_ray: done.coarse_samples_per_ray,
         renderer: gpu.as_ref().map_or("cpu".to_string(), |g| format!("gpu: {}", g.0.adapter().name)),
         deformed,
+        hierarchical,
     };
     if a.json {
         print_json(&summary)?;
@@ -288,6 +349,48 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
             }
         );
     }
+    Ok(summary)
+}
+
+/// The model's light decoder for `--query hierarchical`: its own, or distilled now (when
+/// it has none, or `--coarse-levels` asks for another).
+fn prepare_coarse(model: &mut selvedge_core::NerfModel, a: &RenderArgs) -> Result<CoarseSummary> {
+    use selvedge_core::hierarchical::{CoarseDensity, CoarseOptions};
+    let wanted = a.coarse_levels.map(|l| l as usize);
+    if let Some(c) = model.coarse.as_ref().filter(|c| wanted.is_none_or(|l| l == c.levels())) {
+        return Ok(CoarseSummary {
+            levels: c.levels(),
+            step_factor: c.step_factor(),
+            refine: a.refine,
+            distil_seconds: 0.0,
+            fit: None,
+        });
+    }
+    let opts = CoarseOptions { levels: wanted.unwrap_or(CoarseOptions::default().levels), ..CoarseOptions::default() };
+    if opts.levels > model.config.grid.levels as usize {
+        bail!("--coarse-levels {} but the model's hash grid has {} levels", opts.levels, model.config.grid.levels);
+    }
+    let clock = MonotonicClock::new();
+    let start = clock.now();
+    let (coarse, fit) = CoarseDensity::distil(model, opts);
+    let distil_seconds = clock.now().seconds_since(start);
+    if !a.json {
+        eprintln!(
+            "distilled the hierarchical query's light decoder ({} levels) in {distil_seconds:.1} s: \
+             RMS log error {:.3}, {:.2} % of points under half the opacity",
+            coarse.levels(),
+            fit.rms_log_error,
+            100.0 * fit.under_fraction
+        );
+    }
+    let summary = CoarseSummary {
+        levels: coarse.levels(),
+        step_factor: coarse.step_factor(),
+        refine: a.refine,
+        distil_seconds,
+        fit: Some(fit),
+    };
+    model.coarse = Some(coarse);
     Ok(summary)
 }
 
@@ -374,10 +477,12 @@ fn run_surface(a: &RenderArgs) -> Result<RenderSummary> {
         views: done.views,
         seconds_per_view: done.seconds_per_view,
         samples_per_ray: 0.0,
+        coarse_samples_per_ray: 0.0,
         renderer: gpu
             .as_ref()
             .map_or("surface (cpu)".to_string(), |g| format!("surface (gpu: {})", g.0.adapter().name)),
         deformed: None,
+        hierarchical: None,
     };
     if a.json {
         print_json(&summary)?;
