@@ -4,7 +4,11 @@
 
 // Hash-grid encoding of unit-cube point `u` (field/hash_grid.rs: GridLevel::cell).
 fn encode(u: vec3<f32>) {
-    let nl = params.grid_levels;
+    encode_levels(u, params.grid_levels);
+}
+
+// The first `nl` levels of the encoding of `u` into `enc`.
+fn encode_levels(u: vec3<f32>, nl: u32) {
     let nf = params.grid_features;
     for (var l = 0u; l < nl; l++) {
         let lv = levels[l];
@@ -65,6 +69,28 @@ fn density_mlp() {
         }
         dens[o] = s;
     }
+}
+
+// The hierarchical query's light decoder at unit-cube point `u`: the coarse levels and a
+// constant 1 → hidden (ReLU) → density (hierarchical.rs CoarseDensity::density).
+fn coarse_density(u: vec3<f32>) -> f32 {
+    let nl = params.coarse_levels;
+    encode_levels(u, nl);
+    let d = nl * params.grid_features;
+    let din = d + 1u;
+    let hid = params.coarse_hidden;
+    let w0 = params.coarse_offset;
+    var raw = 0.0;
+    let w1 = w0 + hid * din;
+    for (var o = 0u; o < hid; o++) {
+        let row = w0 + o * din;
+        var s = weights[row + d];
+        for (var i = 0u; i < d; i++) {
+            s += weights[row + i] * enc[i];
+        }
+        raw += weights[w1 + o] * max(s, 0.0);
+    }
+    return density_activation(raw);
 }
 
 fn density_activation(raw: f32) -> f32 {

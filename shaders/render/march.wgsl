@@ -1,5 +1,6 @@
 // The kernel's entry points: `march` walks each ray's sample lattice and composites the
-// samples front to back; `resolve` turns the sums into pixels and ray records.
+// samples front to back; `resolve` turns the sums into pixels and ray records; `coarse`
+// is the hierarchical query's coarse pass, which plans each pixel's fine job.
 // Part of the render kernel; see params.wgsl.
 
 struct Ray {
@@ -242,4 +243,117 @@ fn resolve(@builtin(global_invocation_id) gid: vec3<u32>) {
     ray_state[base + 1u] = vec4<f32>(depth, interval, bitcast<f32>(bitcast<u32>(s1.w) & ~RAY_DONE));
     ray_state[base + 2u] = vec4<f32>(best.xyz, key.z);
     ray_state[base + 3u] = vec4<f32>(0.0);
+}
+
+// The hierarchical query's coarse pass (hierarchical.rs; render/view.rs
+// hierarchical_samples): walks each pixel's lattice as `march` does, groups its samples
+// into bins of `coarse_factor` steps, evaluates the light decoder once per bin at its
+// middle sample over the bin's occupied length, and composites the coarse weights until
+// the coarse transmittance runs out. The fine job is the hull of the critical bins (each
+// with the bin after it, two after the last), written to `out_rgba` (see params.wgsl). Passes end only between
+// bins; the state is (lattice index, coarse transmittance, first bin, last bin) and
+// (done, ., ., .).
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn coarse(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let index = gid.x;
+    let pixels = params.width * params.height;
+    if index >= pixels {
+        return;
+    }
+    let ray = pixel_ray(index);
+    let origin = ray.origin;
+    let dir = ray.dir;
+    let hit = intersect_box(origin, dir);
+    let step = params.step;
+    let jitter = params.jitter;
+    let bin = step * f32(params.coarse_factor);
+    let base = STATE_WORDS * index;
+    var kk = 0.0;
+    var trans = 1.0;
+    var first_bin = 3.0e38;
+    var last_bin = -3.0e38;
+    var done = false;
+    if params.first_pass == 1u {
+        if !(hit.ok && step > 0.0 && params.coarse_factor > 0u) {
+            done = true;
+        } else {
+            kk = max(ceil(hit.t0 / step - jitter), 0.0);
+        }
+    } else {
+        let s0 = ray_state[base];
+        kk = s0.x;
+        trans = s0.y;
+        first_bin = s0.z;
+        last_bin = s0.w;
+        done = ray_state[base + 1u].x != 0.0;
+    }
+    var walked = 0u;
+    var bins = 0u;
+    while !done && walked < params.walk_per_pass && bins < params.samples_per_pass {
+        // The next sampled lattice point: the first of a bin.
+        var v: Visit;
+        var t = 0.0;
+        var found = false;
+        loop {
+            t = (kk + jitter) * step;
+            if t > hit.t1 {
+                break;
+            }
+            v = visit_point(origin, dir, kk, t);
+            walked += 1u + v.work;
+            kk = v.next_k;
+            if v.sampled {
+                found = true;
+                break;
+            }
+        }
+        if !found {
+            done = true;
+            break;
+        }
+        // The rest of its bin.
+        let k_bin = floor(t / bin);
+        var count = 1u;
+        bin_points[0] = v.at;
+        loop {
+            let tn = (kk + jitter) * step;
+            if tn > hit.t1 || floor(tn / bin) != k_bin {
+                break;
+            }
+            let w = visit_point(origin, dir, kk, tn);
+            walked += 1u + w.work;
+            kk = w.next_k;
+            if w.sampled {
+                bin_points[min(count, MAX_BIN_POINTS - 1u)] = w.at;
+                count += 1u;
+            }
+        }
+        bins += 1u;
+        // The bin's middle sample, index count / 2 (as the CPU picks it).
+        let middle = bin_points[min(count / 2u, MAX_BIN_POINTS - 1u)];
+        let sigma = coarse_density((middle - params.cube_origin) / params.cube_size);
+        let alpha = 1.0 - exp(-sigma * (f32(count) * step));
+        let weight = trans * alpha;
+        trans = trans * (1.0 - alpha);
+        let last = trans < params.min_transmittance;
+        if weight >= CRITICAL_WEIGHT || last {
+            first_bin = min(first_bin, k_bin);
+            last_bin = max(last_bin, k_bin + select(1.0, 2.0, last));
+        }
+        if last {
+            done = true;
+        }
+    }
+    if done {
+        var job = vec4<u32>(index, bitcast<u32>(1.0), bitcast<u32>(0.0), 1u);
+        if first_bin <= last_bin {
+            job.y = bitcast<u32>(first_bin * bin);
+            job.z = bitcast<u32>((last_bin + 1.0) * bin - 0.5 * step);
+        }
+        out_rgba[index] = bitcast<vec4<f32>>(job);
+    } else {
+        atomicAdd(&active_rays, 1u);
+    }
+    ray_state[base] = vec4<f32>(kk, trans, first_bin, last_bin);
+    ray_state[base + 1u] = vec4<f32>(select(0.0, 1.0, done), 0.0, 0.0, 0.0);
 }

@@ -12,7 +12,8 @@
 //   deform.wgsl  the deformation's uniform, the world → canonical map of a deformed
 //                sheet and the polar rotation (shared with shaders/surface/);
 //   shading.wgsl a lit model's reshading (shared with shaders/surface/);
-//   march.wgsl   the `march` and `resolve` entry points.
+//   march.wgsl   the `march` and `resolve` entry points, and `coarse`, the
+//                hierarchical query's coarse pass.
 //
 // Deformed scenes (`deform.deformed == 1`): lattice points in the cells marked as
 // possibly meeting the fabric's rest or deformed band go through the exact world →
@@ -50,6 +51,11 @@ const RAY_DONE: u32 = 0x80000000u;
 // Compositing weight above which a sample belongs to a ray's key interval
 // (render.rs KEY_WEIGHT).
 const KEY_WEIGHT: f32 = 1e-3;
+// A coarse bin whose coarse weight reaches this is marched by the full model
+// (hierarchical.rs CRITICAL_WEIGHT).
+const CRITICAL_WEIGHT: f32 = 1e-3;
+// Most lattice points one coarse bin holds (its middle one is kept).
+const MAX_BIN_POINTS: u32 = 16u;
 // Words of ray state per ray (vec4s).
 const STATE_WORDS: u32 = 4u;
 
@@ -108,6 +114,14 @@ struct RenderParams {
     walk_per_pass: u32,
     samples_per_pass: u32,
     job_count: u32,
+    // The hierarchical query's light decoder (selvedge-core hierarchical.rs): the first
+    // `coarse_levels` hash levels and a constant 1 → `coarse_hidden` (ReLU) → log-density,
+    // weights at `coarse_offset` in `weights`; a coarse bin is `coarse_factor` lattice
+    // steps. 0 levels: the model has no decoder.
+    coarse_offset: u32,
+    coarse_levels: u32,
+    coarse_hidden: u32,
+    coarse_factor: u32,
 }
 
 // One hash-grid level: its resolution, its first entry in `table`, its entries, and
@@ -127,7 +141,11 @@ struct GridLevel {
 @group(0) @binding(3) var<storage, read> weights: array<f32>;
 // Occupancy bits: bit i % 32 of word i / 32 is cell i (x fastest).
 @group(0) @binding(4) var<storage, read> occupancy_bits: array<u32>;
-// Straight-alpha RGBA per pixel, row-major from the top-left.
+// Straight-alpha RGBA per pixel, row-major from the top-left. Between the hierarchical
+// query's coarse and fine passes it carries each pixel's fine job instead (the bits of
+// (pixel, range start, range end, 1); start > end: nothing to march), which the host
+// copies into `jobs`: the adapter's storage-buffer count has no room for a buffer of its
+// own.
 @group(0) @binding(5) var<storage, read_write> out_rgba: array<vec4<f32>>;
 // Expected ray distance of the visible surface (0 where nothing was hit).
 @group(0) @binding(6) var<storage, read_write> out_depth: array<f32>;
@@ -163,3 +181,5 @@ var<private> enc: array<f32, MAX_WIDTH>;
 var<private> dens: array<f32, DENSITY_OUT>;
 var<private> layer_a: array<f32, MAX_WIDTH>;
 var<private> layer_b: array<f32, MAX_WIDTH>;
+// The hierarchical query's coarse pass: the canonical points of one bin's samples.
+var<private> bin_points: array<vec3<f32>, MAX_BIN_POINTS>;

@@ -345,7 +345,9 @@ impl CoarsePlan {
 
     /// The fine pass's distance ranges in order along the ray, each with its step:
     /// `(a, b, step)` with the lattice points a ≤ t ≤ b to sample (b stops short of the
-    /// next bin's first point); adjacent bins of one step are joined.
+    /// next bin's first point). They cover the hull of the kept bins (a faint bin between
+    /// two critical ones is marched too, as the GPU's single fine job per pixel does);
+    /// adjacent bins of one step are joined.
     pub fn ranges(&mut self, coarse_step: f32, fine_step: f32, refined_step: f32, mut out: impl FnMut(f32, f32, f32)) {
         self.bins.sort_unstable_by_key(|b| b.0);
         self.bins.dedup_by(|b, a| {
@@ -356,6 +358,18 @@ impl CoarsePlan {
                 false
             }
         });
+        // Fill the gaps of the hull.
+        let (Some(&(lo, _)), Some(&(hi, _))) = (self.bins.first(), self.bins.last()) else {
+            return;
+        };
+        if (hi - lo + 1) as usize > self.bins.len() {
+            let kept = std::mem::take(&mut self.bins);
+            let mut it = kept.into_iter().peekable();
+            for k in lo..=hi {
+                let important = it.next_if(|b| b.0 == k).is_some_and(|b| b.1);
+                self.bins.push((k, important));
+            }
+        }
         let mut run: Option<(i64, i64, f32)> = None;
         for &(k, important) in &self.bins {
             let step = if important { refined_step } else { fine_step };
@@ -390,6 +404,13 @@ mod tests {
         // Bin 11 at the fine step, 12 refined, 13–14 (after the last) fine; the faint
         // bin 10 is skipped.
         assert_eq!(ranges, vec![(11.0, 11.875, 0.25), (12.0, 12.9375, 0.125), (13.0, 14.875, 0.25)]);
+        // A faint gap between two critical bins is inside the hull.
+        let mut gap = CoarsePlan::default();
+        gap.record(3, 0.5, false);
+        gap.record(7, 0.002, false);
+        let mut ranges = Vec::new();
+        gap.ranges(1.0, 0.5, 0.25, |a, b, s| ranges.push((a, b, s)));
+        assert_eq!(ranges, vec![(3.0, 3.875, 0.25), (4.0, 8.75, 0.5)]);
         // A ray whose coarse pass saw nothing has no fine pass.
         let mut empty = CoarsePlan::default();
         empty.record(3, 0.0, false);

@@ -249,6 +249,14 @@ pub struct RenderParams {
     pub samples_per_pass: u32,
     /// Ray jobs in the job buffer (0: one whole ray per pixel).
     pub job_count: u32,
+    /// Offset in floats of the hierarchical query's light decoder in the weight buffer.
+    pub coarse_offset: u32,
+    /// Hash levels the decoder reads (0: the model has no decoder).
+    pub coarse_levels: u32,
+    /// The decoder's hidden width.
+    pub coarse_hidden: u32,
+    /// Lattice steps per coarse bin.
+    pub coarse_factor: u32,
 }
 
 /// `NodeGrid` of the render kernel: where a bilinear field's nodes lie in the node buffer.
@@ -472,7 +480,7 @@ mod tests {
             box_min, step, box_max, jitter, cube_origin, cube_size, occupancy_cells, max_samples,
             cell_size, min_weight, min_transmittance, _pad0, density_in, density_hidden, colour_hidden,
             colour_layers, density_offset, colour_offset, lighting_offset, _pad2, first_pass, walk_per_pass,
-            samples_per_pass, job_count);
+            samples_per_pass, job_count, coarse_offset, coarse_levels, coarse_hidden, coarse_factor);
         check_struct(&module, "RenderParams", std::mem::size_of::<RenderParams>(), &rust);
     }
 
@@ -531,6 +539,7 @@ mod tests {
         assert_eq!(const_u32(&module, "HASH_PRIME_2"), selvedge_core::field::HASH_PRIMES[2]);
         assert_eq!(const_u32(&module, "STATE_WORDS"), STATE_WORDS);
         assert_eq!(const_f32(&module, "KEY_WEIGHT"), selvedge_core::render::KEY_WEIGHT);
+        assert_eq!(const_f32(&module, "CRITICAL_WEIGHT"), selvedge_core::hierarchical::CRITICAL_WEIGHT);
         assert_eq!(const_f32(&module, "MAX_LOG_DENSITY"), selvedge_core::field::MAX_LOG_DENSITY);
         assert_eq!(const_u32(&module, "MAX_SOLVE_ITERATIONS"), selvedge_core::deform::canonical_map::MAX_ITERATIONS);
         assert_eq!(const_u32(&module, "MAX_HALVINGS"), selvedge_core::deform::canonical_map::MAX_HALVINGS);

@@ -328,3 +328,52 @@ fn a_model_too_wide_for_the_shader_is_a_clear_error() {
     let err = GpuModel::upload(&ctx, &m).err().expect("128-wide hidden layer is rejected");
     assert!(err.to_string().contains("128"), "{err}");
 }
+
+/// The hierarchical query on the GPU (the `coarse` pass planning one fine job per pixel,
+/// then the ranged march) against the CPU's, on the slab model static and pressed, with
+/// a light decoder distilled from its density; and refinement, which only the CPU does,
+/// refused by name.
+#[test]
+fn hierarchical_gpu_views_match_the_cpu_reference() {
+    use selvedge_core::hierarchical::{CoarseDensity, CoarseOptions};
+    use selvedge_core::render::Query;
+    let ctx = context();
+    let renderer = GpuRenderer::new(&ctx).unwrap_or_else(|e| panic!("{e}"));
+    let mut m = slab_model(4);
+    let coarse_opts = CoarseOptions { levels: 3, points: 1 << 13, iterations: 400, ..CoarseOptions::default() };
+    m.coarse = Some(CoarseDensity::distil(&m, coarse_opts).0);
+    let gpu = GpuModel::upload(&ctx, &m).unwrap_or_else(|e| panic!("{e}"));
+    let opts = RenderOptions { query: Query::Hierarchical { refine: 1 }, ..RenderOptions::default() };
+    let sh = sheet();
+    let rest = RestSheet::new(&sh, None).unwrap_or_else(|e| panic!("{e}"));
+    let u = press(&sh);
+    let map = rest.deform(&u, "press").unwrap_or_else(|e| panic!("{e}"));
+    let sampler = m.deformed_sampler(&map);
+    let deformation = GpuDeformation::upload(&ctx, &sampler).unwrap_or_else(|e| panic!("{e}"));
+    // The view from above and the grazing one (the others add time, not cases).
+    for (k, cam) in views().iter().enumerate().step_by(2) {
+        let marched = m.render_view(cam, &RenderOptions::default());
+        let cpu = m.render_view(cam, &opts);
+        assert!(cpu.coarse_samples > 0 && cpu.density_samples < marched.density_samples, "view {k}: no saving");
+        let got = renderer.render(&ctx, &m, &gpu, None, cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+        let p = psnr(&over_grey(&got), &over_grey(&cpu)).unwrap();
+        let to_marcher = psnr(&over_grey(&got), &over_grey(&marched)).unwrap();
+        let cpu_d = m.render_deformed(cam, &sampler, &opts).view;
+        let got_d = renderer.render(&ctx, &m, &gpu, Some(&deformation), cam, &opts).unwrap_or_else(|e| panic!("{e}"));
+        let p_d = psnr(&over_grey(&got_d), &over_grey(&cpu_d)).unwrap();
+        eprintln!(
+            "view {k}: GPU vs CPU {p:.1} dB static, {p_d:.1} dB pressed; GPU query vs CPU marcher {to_marcher:.1} dB; \
+             full samples/ray {:.2} vs {:.2} marched",
+            cpu.samples_per_ray(),
+            marched.samples_per_ray()
+        );
+        // A coarse weight within float rounding of the threshold can keep a bin on one
+        // side and not the other (a change below 10⁻³ of a pixel): hence not the
+        // marcher's 120 dB.
+        assert!(p >= 60.0 && p_d >= 60.0, "view {k}: GPU vs CPU {p:.1} / {p_d:.1} dB");
+        assert!(to_marcher >= 35.0, "view {k}: the GPU query is {to_marcher:.1} dB from the marcher");
+    }
+    let refined = RenderOptions { query: Query::Hierarchical { refine: 2 }, ..RenderOptions::default() };
+    let err = renderer.render(&ctx, &m, &gpu, None, &views()[0], &refined).err().map(|e| e.to_string());
+    assert!(err.as_deref().is_some_and(|e| e.contains("refine")), "refinement on the GPU: {err:?}");
+}

@@ -1,5 +1,6 @@
 //! The model on the GPU, uploaded once: hash tables, both MLPs' weights (and a lit
-//! model's lighting after them), the level table and the occupancy bits. Frames only
+//! model's lighting and the hierarchical query's light decoder after them), the level
+//! table and the occupancy bits. Frames only
 //! rewrite the uniform (DESIGN §6).
 
 use selvedge_core::model::NerfModel;
@@ -29,6 +30,12 @@ pub(crate) struct ModelShape {
     pub density_offset: u32,
     pub colour_offset: u32,
     pub lighting_offset: u32,
+    /// The hierarchical query's light decoder: offset, levels (0: none), hidden width,
+    /// lattice steps per bin.
+    pub coarse_offset: u32,
+    pub coarse_levels: u32,
+    pub coarse_hidden: u32,
+    pub coarse_factor: u32,
 }
 
 fn check(what: &str, width: usize) -> Result<u32, GpuError> {
@@ -67,6 +74,10 @@ impl GpuModel {
             } else {
                 0
             },
+            coarse_offset: 0,
+            coarse_levels: 0,
+            coarse_hidden: 0,
+            coarse_factor: 0,
         };
         check("the colour MLP's input", colour_in)?;
         let mut weights = Vec::with_capacity(f.density.params.len() + f.colour.params.len());
@@ -74,6 +85,16 @@ impl GpuModel {
         weights.extend_from_slice(&f.colour.params);
         if let Some(l) = &model.lighting {
             weights.extend(l.coefficients.iter().flatten());
+        }
+        let mut shape = shape;
+        if let Some(c) = model.coarse.as_ref().filter(|c| c.fits(model)) {
+            let dims = c.mlp().dims();
+            check("the light decoder's input", dims[0])?;
+            shape.coarse_hidden = check("the light decoder's hidden layer", dims[1])?;
+            shape.coarse_levels = c.levels() as u32;
+            shape.coarse_factor = c.step_factor();
+            shape.coarse_offset = weights.len() as u32;
+            weights.extend_from_slice(&c.mlp().params);
         }
         let levels: Vec<GridLevel> = grid
             .levels()

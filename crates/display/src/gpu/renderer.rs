@@ -3,7 +3,7 @@
 //! reference renderer returns, so both go through one PNG writer and one metric).
 
 use selvedge_core::model::NerfModel;
-use selvedge_core::render::{RayJob, RayRecord, RenderOptions, RenderedView, MIN_TRANSMITTANCE};
+use selvedge_core::render::{Query, RayJob, RayRecord, RenderOptions, RenderedView, MIN_TRANSMITTANCE};
 use selvedge_types::camera::Camera;
 
 use super::context::{GpuContext, GpuError};
@@ -14,9 +14,11 @@ use crate::shader_types::{
 };
 use bytemuck::Zeroable;
 
-/// The compiled render pipelines (`march` and `resolve`).
+/// The compiled render pipelines (`march`, `resolve` and the hierarchical query's
+/// `coarse`).
 pub struct GpuRenderer {
     march: wgpu::ComputePipeline,
+    coarse: wgpu::ComputePipeline,
     resolve: wgpu::ComputePipeline,
     layout: wgpu::BindGroupLayout,
     uniform: wgpu::Buffer,
@@ -114,7 +116,7 @@ impl GpuRenderer {
                 cache: None,
             })
         };
-        let (march, resolve) = (pipeline("march"), pipeline("resolve"));
+        let (march, resolve, coarse) = (pipeline("march"), pipeline("resolve"), pipeline("coarse"));
         let uniform = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("render params"),
             size: std::mem::size_of::<RenderParams>() as u64,
@@ -125,7 +127,7 @@ impl GpuRenderer {
             return Err(GpuError::Operation(format!("creating the render pipeline: {e}")));
         }
         let undeformed = GpuDeformation::none(ctx);
-        Ok(Self { march, resolve, layout, uniform, software: ctx.adapter().software, undeformed })
+        Ok(Self { march, coarse, resolve, layout, uniform, software: ctx.adapter().software, undeformed })
     }
 
     /// Walking work and samples per pass: unlimited on a hardware GPU (one pass); on
@@ -152,6 +154,24 @@ impl GpuRenderer {
         let walks = SOFTWARE_SIMD_LANES * (SOFTWARE_WALK_BUDGET as u64 + WORST_POINT_WORK);
         let samples = (SOFTWARE_LOOP_BUDGET.saturating_sub(walks) / per_sample).max(1);
         (SOFTWARE_WALK_BUDGET, samples.min(u32::MAX as u64) as u32)
+    }
+
+    /// Walking work and bins per pass of the hierarchical query's coarse pass: as
+    /// [`Self::pass_work`], with a bin's decoder evaluation in place of a sample's two
+    /// networks, and room for a bin's worth of lattice points past the walking budget (a
+    /// pass ends only between bins).
+    fn coarse_pass_work(&self, gpu: &GpuModel) -> (u32, u32) {
+        if !self.software {
+            return (u32::MAX, u32::MAX);
+        }
+        let s = gpu.shape;
+        let (l, f) = (s.coarse_levels as u64, s.features as u64);
+        let (d, h) = (l * f, s.coarse_hidden as u64);
+        let per_bin = l * (1 + f + 8 * (f + 1)) + h * (d + 2) + 4;
+        let bin_points = (s.coarse_factor as u64 + 1).min(16);
+        let walks = SOFTWARE_SIMD_LANES * (SOFTWARE_WALK_BUDGET as u64 + bin_points * WORST_POINT_WORK);
+        let bins = (SOFTWARE_LOOP_BUDGET.saturating_sub(walks) / per_bin.max(1)).max(1);
+        (SOFTWARE_WALK_BUDGET, bins.min(u32::MAX as u64) as u32)
     }
 
     /// The uniform for one view of `model`.
@@ -188,6 +208,10 @@ impl GpuRenderer {
             density_offset: s.density_offset,
             colour_offset: s.colour_offset,
             lighting_offset: s.lighting_offset,
+            coarse_offset: s.coarse_offset,
+            coarse_levels: s.coarse_levels,
+            coarse_hidden: s.coarse_hidden,
+            coarse_factor: s.coarse_factor,
             first_pass: 1,
             ..Zeroable::zeroed()
         }
@@ -354,45 +378,33 @@ impl GpuRenderer {
             ],
         });
         let mut params = Self::params(model, gpu, camera, opts);
-        let (walk, samples) = self.pass_work(gpu);
-        let n = if jobs > 0 { jobs as u64 } else { camera.width as u64 * camera.height as u64 };
-        let groups = n.div_ceil(WORKGROUP_SIZE as u64) as u32;
-        // Every pass moves every unfinished ray on by at least one lattice point.
-        let march = model.march_params();
-        let extent = model.aabb.size().length();
-        let max_passes = (extent / march.step).ceil().min(1e7) as u32 + 2;
-        let mut pass = 0u32;
-        loop {
-            params.first_pass = u32::from(pass == 0);
-            params.walk_per_pass = walk;
-            params.samples_per_pass = samples;
-            params.job_count = jobs;
-            ctx.queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&params));
-            ctx.queue.write_buffer(&target.active, 0, bytemuck::bytes_of(&0u32));
-            let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("march") });
-            {
-                let mut cp = enc
-                    .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("march"), timestamp_writes: None });
-                cp.set_pipeline(&self.march);
-                cp.set_bind_group(0, &bind, &[]);
-                cp.dispatch_workgroups(groups, 1, 1);
+        let pixels = camera.width as u64 * camera.height as u64;
+        let hierarchical = match opts.query {
+            Query::Hierarchical { refine } if jobs == 0 && gpu.shape.coarse_levels > 0 => {
+                if refine != 1 {
+                    return Err(GpuError::Operation(format!(
+                        "the hierarchical query's refinement ({refine}× in the important bins) runs on the CPU; \
+                         the GPU marches its fine jobs at the model's step (refine 1)"
+                    )));
+                }
+                true
             }
-            enc.copy_buffer_to_buffer(&target.active, 0, &target.active_read, 0, None);
+            _ => false,
+        };
+        let mut jobs = jobs;
+        if hierarchical {
+            // The coarse pass plans one ranged job per pixel (in the image buffer, which
+            // the fine passes overwrite), the fine passes march them.
+            let (walk, bins) = self.coarse_pass_work(gpu);
+            self.passes(ctx, model, &bind, target, &mut params, &self.coarse, (walk, bins), 0, pixels)?;
+            let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("plan") });
+            enc.copy_buffer_to_buffer(&target.rgba, 0, &target.jobs, 0, Some(pixels * 16));
             ctx.queue.submit([enc.finish()]);
-            pass += 1;
-            let active = u32::from_le_bytes(
-                read_bytes(ctx, &target.active_read)?
-                    .get(..4)
-                    .and_then(|b| b.try_into().ok())
-                    .ok_or_else(|| GpuError::Operation("short active-ray readback".into()))?,
-            );
-            if active == 0 {
-                break;
-            }
-            if pass >= max_passes {
-                return Err(GpuError::Operation(format!("{active} rays still marching after {pass} passes")));
-            }
+            jobs = pixels as u32;
         }
+        let n = if jobs > 0 { jobs as u64 } else { pixels };
+        let groups = n.div_ceil(WORKGROUP_SIZE as u64) as u32;
+        self.passes(ctx, model, &bind, target, &mut params, &self.march, self.pass_work(gpu), jobs, n)?;
         let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("resolve") });
         {
             let mut cp =
@@ -406,6 +418,61 @@ impl GpuRenderer {
             return Err(GpuError::Operation(format!("render dispatch: {e}")));
         }
         Ok(())
+    }
+
+    /// Runs `pipeline` in passes of `work` (walking work, and samples or bins per ray)
+    /// over `n` rays until none is left active.
+    #[allow(clippy::too_many_arguments)]
+    fn passes(
+        &self,
+        ctx: &GpuContext,
+        model: &NerfModel,
+        bind: &wgpu::BindGroup,
+        target: &FrameTarget,
+        params: &mut RenderParams,
+        pipeline: &wgpu::ComputePipeline,
+        (walk, samples): (u32, u32),
+        jobs: u32,
+        n: u64,
+    ) -> Result<(), GpuError> {
+        let device = &ctx.device;
+        let groups = n.div_ceil(WORKGROUP_SIZE as u64) as u32;
+        // Every pass moves every unfinished ray on by at least one lattice point.
+        let march = model.march_params();
+        let extent = model.aabb.size().length();
+        let max_passes = (extent / march.step).ceil().min(1e7) as u32 + 2;
+        let mut pass = 0u32;
+        loop {
+            params.first_pass = u32::from(pass == 0);
+            params.walk_per_pass = walk;
+            params.samples_per_pass = samples;
+            params.job_count = jobs;
+            ctx.queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(params));
+            ctx.queue.write_buffer(&target.active, 0, bytemuck::bytes_of(&0u32));
+            let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("march") });
+            {
+                let mut cp = enc
+                    .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("march"), timestamp_writes: None });
+                cp.set_pipeline(pipeline);
+                cp.set_bind_group(0, bind, &[]);
+                cp.dispatch_workgroups(groups, 1, 1);
+            }
+            enc.copy_buffer_to_buffer(&target.active, 0, &target.active_read, 0, None);
+            ctx.queue.submit([enc.finish()]);
+            pass += 1;
+            let active = u32::from_le_bytes(
+                read_bytes(ctx, &target.active_read)?
+                    .get(..4)
+                    .and_then(|b| b.try_into().ok())
+                    .ok_or_else(|| GpuError::Operation("short active-ray readback".into()))?,
+            );
+            if active == 0 {
+                return Ok(());
+            }
+            if pass >= max_passes {
+                return Err(GpuError::Operation(format!("{active} rays still marching after {pass} passes")));
+            }
+        }
     }
 
     /// Renders `camera`'s view of `model` (already uploaded as `gpu`), deformed when

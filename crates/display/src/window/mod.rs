@@ -117,7 +117,7 @@ pub struct WindowReport {
 /// What the window draws: the NeRF through the ray cache, or the baked surface.
 enum Drawn<'a> {
     Nerf {
-        renderer: GpuRenderer,
+        renderer: Box<GpuRenderer>,
         model: &'a NerfModel,
         gpu: GpuModel,
         /// The fabric's deformation, if one is shown.
@@ -440,7 +440,7 @@ pub fn show(
     let target = renderer.target(ctx, camera.width, camera.height)?;
     let rig = CameraRig::about(*camera, model.aabb.center());
     let cache = Box::new(RayCache::new(camera.width, camera.height));
-    let drawn = Drawn::Nerf { renderer, model, gpu, deformation, render: *render, cache };
+    let drawn = Drawn::Nerf { renderer: Box::new(renderer), model, gpu, deformation, render: *render, cache };
     run_window(ctx, drawn, rig, &target, opts)
 }
 

@@ -305,7 +305,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             naive_warp: false,
             steps_per_diagonal: None,
             query: super::render::QueryArg::Occupancy,
-            refine: 2,
+            refine: 1,
             coarse_levels: None,
             json: false,
         })?;

@@ -73,12 +73,12 @@ pub struct RenderArgs {
     /// occupancy grid, or the paper's hierarchical query (a coarse pass on the hash
     /// grid's coarse levels with a light decoder finds each ray's critical interval, the
     /// fine pass samples only there). A model trained before the decoder existed has it
-    /// distilled first (seconds). NeRF renderer, CPU.
+    /// distilled first (seconds). NeRF renderer, CPU or GPU (refine 1).
     #[arg(long, value_enum, default_value_t = QueryArg::Occupancy)]
     pub query: QueryArg,
     /// With --query hierarchical: the fine step is divided by this in the bins of high
-    /// coarse weight (importance sampling; 1: the model's step everywhere).
-    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=16))]
+    /// coarse weight (importance sampling; 1: the model's step everywhere). CPU only.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
     pub refine: u32,
     /// With --query hierarchical: distil the light decoder anew reading this many of the
     /// hash grid's coarsest levels (default: the model's own decoder, or 6).
@@ -180,8 +180,8 @@ pub fn run(a: RenderArgs) -> Result<RenderSummary> {
         }
         return run_surface(&a);
     }
-    if a.query == QueryArg::Hierarchical && a.gpu {
-        bail!("--query hierarchical renders on the CPU; leave out --gpu");
+    if a.query == QueryArg::Hierarchical && a.gpu && a.refine != 1 {
+        bail!("--refine {} runs on the CPU (the GPU marches the fine jobs at the model's step); give --refine 1 or leave out --gpu", a.refine);
     }
     if a.naive_warp && a.gpu {
         bail!("--naive-warp is a baseline of the CPU renderer; leave out --gpu");
