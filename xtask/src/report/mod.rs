@@ -7,9 +7,10 @@
 //! against error), the fabric deformed by a touch and by low, medium and high wind with
 //! the generator's exact ground truth (deformation fidelity: PSNR, SSIM, LPIPS), the
 //! training's parameters, memory and time to quality (resources), smaller models on one
-//! budget (model size), the physics' mesh and mode curves, and the station's latency on
-//! the bundled visit, local and as a render server with a thin client over emulated
-//! links (link.rs). `--quick` is the same report on a 64² scene with 400
+//! budget (model size), the hierarchical query on every model trained (hierarchical.rs),
+//! the whole pipeline on a held-out set rendered by Blender's Cycles (heldout.rs), the
+//! physics' mesh and mode curves, and the station's latency on the bundled visit, local
+//! and as a render server with a thin client over emulated links (link.rs). `--quick` is the same report on a 64² scene with 400
 //! training steps (CI runs it); without it, the demo's 256² scene trained 300 s, in release.
 
 use std::fmt::Write as _;
@@ -22,6 +23,7 @@ use serde_json::Value;
 use crate::link;
 
 mod deployment;
+mod heldout;
 mod hierarchical;
 mod plots;
 
@@ -58,6 +60,10 @@ struct Plan {
     sizes: Vec<(&'static str, Vec<&'static str>)>,
     /// The training budget of each model-size variant.
     size_train: Vec<String>,
+    /// The training budget on the held-out set from another renderer, and the bake's
+    /// extra flags there.
+    heldout_train: Vec<String>,
+    heldout_bake: Vec<&'static str>,
     /// Adam steps of the deformation network on the touch, and points on its curve.
     network_steps: (u32, u32),
 }
@@ -80,6 +86,9 @@ impl Plan {
                 samples: vec![128, 512],
                 sizes: vec![("T 2^13", vec!["--log2-table-size", "13"]), (DEFAULT_SIZE, vec![])],
                 size_train: vec!["--steps".into(), "60".into()],
+                heldout_train: vec!["--steps".into(), "100".into()],
+                // A young model's loose occupancy makes a full bake slow: fewer views, coarser texels.
+                heldout_bake: vec!["--max-views", "4", "--texels-per-m", "100"],
                 network_steps: (300, 3),
             }
         } else {
@@ -111,6 +120,8 @@ impl Plan {
                     ("occupancy 64³", vec!["--occupancy-resolution", "64"]),
                 ],
                 size_train: vec!["--seconds".into(), "120".into()],
+                heldout_train: vec!["--seconds".into(), "300".into()],
+                heldout_bake: vec![],
                 network_steps: (3000, 6),
             }
         }
@@ -344,12 +355,14 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     // The hierarchical query on every model trained above.
     let from = r.log.len();
     let mut query_models = vec![(format!("default, {}", plan.train.join(" ")), model.clone(), nerf, true)];
-    for (k, row) in sizes.iter().enumerate() {
+    // The quick report keeps its time for the held-out set: the default model only.
+    for (k, row) in sizes.iter().enumerate().filter(|_| !quick) {
         let m = work.join(format!("size_{k}.safetensors"));
         query_models.push((format!("{}, {}", row.label, plan.size_train.join(" ")), m, row.scores, false));
     }
     let query_rows = hierarchical::measure(&mut r, &work, &scene, &query_models)?;
     let query_commands = r.commands_since(from);
+    let held = heldout::measure(&mut r, root, &work, &plan.heldout_train, &plan.heldout_bake, &seed)?;
 
     // Deformation fidelity: a touch and three winds, against the generator's exact truth.
     let from = r.log.len();
@@ -625,6 +638,7 @@ pub fn report(root: &Path, args: &[String]) -> Result<()> {
     write_sizes(&mut md, &sizes, &plan.size_train.join(" "), &out)?;
     writeln!(md, "\n{size_commands}")?;
     hierarchical::write(&mut md, &query_rows, plan.res, &query_commands)?;
+    heldout::write(&mut md, &held)?;
 
     writeln!(md, "## Resources (paper Table 1)\n")?;
     let reached = holdout.iter().find(|h| h.2 >= plan.psnr_threshold_db);
@@ -836,12 +850,14 @@ pub fn check_quick(root: &Path) -> Result<()> {
         "## Physics",
         "## End-to-end latency",
         "### Deployment modes",
+        "## Hierarchical query",
+        "## Held-out set from another renderer",
     ] {
         if !md.contains(heading) {
             bail!("report --quick: no section {heading:?}");
         }
     }
-    if md.matches("```sh").count() < 7 {
+    if md.matches("```sh").count() < 9 {
         bail!("report --quick: a figure without its commands");
     }
     for svg in ["fidelity.svg", "speed_vs_error.svg", "physics_speed_vs_error.svg", "model_size.svg"] {
@@ -858,6 +874,10 @@ pub fn check_quick(root: &Path) -> Result<()> {
         if row.contains("not measured") {
             bail!("report --quick: {row}");
         }
+    }
+    let held = ["| NeRF, rest |", "| baked surface, rest |", "| NeRF, pressed |", "| naive warp, pressed |"];
+    if let Some(missing) = held.iter().find(|row| !md.contains(*row)) {
+        bail!("report --quick: no held-out row {missing:?}");
     }
     let rows = md.lines().filter(|l| l.starts_with("| wind ") || l.starts_with("| touch ")).count();
     if rows != 4 || md.contains("NaN") {
