@@ -81,7 +81,8 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
     pub refine: u32,
     /// With --query hierarchical: distil the light decoder anew reading this many of the
-    /// hash grid's coarsest levels (default: the model's own decoder, or 6).
+    /// hash grid's coarsest levels (default: the model's own decoder, or 6, or all of a
+    /// grid with fewer).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=32))]
     pub coarse_levels: Option<u32>,
     /// Print one JSON line per view and a summary.
@@ -366,10 +367,13 @@ fn prepare_coarse(model: &mut selvedge_core::NerfModel, a: &RenderArgs) -> Resul
             fit: None,
         });
     }
-    let opts = CoarseOptions { levels: wanted.unwrap_or(CoarseOptions::default().levels), ..CoarseOptions::default() };
-    if opts.levels > model.config.grid.levels as usize {
-        bail!("--coarse-levels {} but the model's hash grid has {} levels", opts.levels, model.config.grid.levels);
+    let grid_levels = model.config.grid.levels as usize;
+    if let Some(l) = wanted.filter(|&l| l > grid_levels) {
+        bail!("--coarse-levels {l} but the model's hash grid has {grid_levels} levels");
     }
+    // Without --coarse-levels: the default, or every level of a grid that has fewer.
+    let levels = wanted.unwrap_or(CoarseOptions::default().levels.min(grid_levels));
+    let opts = CoarseOptions { levels, ..CoarseOptions::default() };
     let clock = MonotonicClock::new();
     let start = clock.now();
     let (coarse, fit) = CoarseDensity::distil(model, opts);
